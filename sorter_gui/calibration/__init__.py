@@ -1,0 +1,1 @@
+"""Camera-to-arm calibration: pixels → table millimetres, image directions → gripper angles."""

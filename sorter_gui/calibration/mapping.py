@@ -1,0 +1,61 @@
+"""The one small interface the sorting job uses to turn pixels into arm coordinates."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from sorter_gui.hardware.arm import gripper_r_for_part
+
+
+def apply_homography(h: np.ndarray, points: ArrayLike) -> np.ndarray:
+    """Map (N, 2) points through a 3x3 homography."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    homog = np.hstack([pts, np.ones((len(pts), 1))]) @ np.asarray(h, dtype=np.float64).T
+    return homog[:, :2] / homog[:, 2:3]
+
+
+@dataclass(frozen=True)
+class PlanarMapping:
+    """Image pixel (u, v) ↔ table (x, y) mm through a homography, plus the gripper mounting.
+
+    ``pixel_to_table`` is the 3x3 homography from pixels to millimetres. Angles in the image are
+    counter-clockwise on screen (v points down); on the table, counter-clockwise seen from above.
+    """
+
+    pixel_to_table_h: np.ndarray
+    gripper_offset_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        h = np.asarray(self.pixel_to_table_h, dtype=np.float64)
+        if h.shape != (3, 3) or not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-12:
+            raise ValueError(f"a homography must be a finite, invertible 3x3 matrix, got {h!r}")
+        object.__setattr__(self, "pixel_to_table_h", h / h[2, 2])
+
+    @property
+    def table_to_pixel_h(self) -> np.ndarray:
+        return np.linalg.inv(self.pixel_to_table_h)
+
+    def pixel_to_table(self, uv: ArrayLike) -> np.ndarray:
+        return apply_homography(self.pixel_to_table_h, uv)
+
+    def table_to_pixel(self, xy: ArrayLike) -> np.ndarray:
+        return apply_homography(self.table_to_pixel_h, xy)
+
+    def table_angle(self, u: float, v: float, image_angle_deg: float) -> float:
+        """The table angle (deg, CCW from +x, in [0, 180)) of an axis drawn at ``image_angle_deg``
+        through pixel (u, v), pushed through the mapping's local Jacobian."""
+        a = math.radians(image_angle_deg)
+        step = 1.0
+        p0 = np.array([u, v], dtype=np.float64)
+        p1 = p0 + step * np.array([math.cos(a), -math.sin(a)])
+        t0, t1 = self.pixel_to_table(np.stack([p0 - (p1 - p0), p1]))
+        d = t1 - t0
+        return math.degrees(math.atan2(d[1], d[0])) % 180.0
+
+    def gripper_angle(self, u: float, v: float, image_angle_deg: float) -> float:
+        """Tool angle r for a part seen at (u, v) with its long axis at ``image_angle_deg``."""
+        return gripper_r_for_part(self.table_angle(u, v, image_angle_deg), self.gripper_offset_deg)

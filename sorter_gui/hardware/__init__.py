@@ -1,0 +1,1 @@
+"""Device interfaces and drivers (no Qt). Drivers are blocking; threading lives in ``cell/``."""

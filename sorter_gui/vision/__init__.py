@@ -1,0 +1,1 @@
+"""Detection: datasets, evaluation, the classical baseline and DiffDDet (no Qt)."""
