@@ -1,0 +1,252 @@
+"""The yardstick every detector is measured with.
+
+Three figures, all fractions in [0, 1]:
+
+(a) ``category``: COCO mAP50 and mAP50:95 (pycocotools) over the three categories;
+(b) ``category_direction``: the same over the paper's 12 combined classes (``stabilivolt3``...),
+    the metric of the paper's Table II;
+(c) ``direction_accuracy``: on detections matched to a ground-truth part (IoU >= 0.5, same
+    category, greedy by descending score), the fraction whose direction is right.
+
+``per_class`` holds AP50 and AP50:95 for each category and each combined class (``None`` for a
+class with no ground truth in the dataset).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sorter_gui.vision.dataset import CATEGORY_IDS, CocoDataset
+from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS, Detection, combined_label
+from sorter_gui.vision.results import check_results, detections_to_results
+
+MATCH_IOU = 0.5
+COMBINED_LABELS: tuple[str, ...] = tuple(
+    combined_label(c, d) for c in range(len(CATEGORIES)) for d in range(NUM_DIRECTIONS)
+)
+
+Predictions = Sequence[Mapping[str, Any]] | Mapping[int, Sequence[Detection]]
+
+
+@dataclass(frozen=True)
+class EvaluationReport:
+    """Everything measured; ``metrics`` is the ``--json`` document."""
+
+    metrics: dict[str, Any]
+    images: int
+    ground_truth: int
+    predictions: int
+    matched: int
+    direction_correct: int
+    #: rows: true direction, columns: predicted direction, on matched detections
+    direction_confusion: np.ndarray = field(repr=False)
+
+
+def evaluate(dataset: CocoDataset, predictions: Predictions) -> dict[str, Any]:
+    """``{"category": {"map50", "map50_95"}, "category_direction": {...},
+    "direction_accuracy": float | None, "per_class": {name: {"ap50", "ap50_95"}}}``.
+
+    ``predictions`` is a COCO results list (with ``direction`` per result) or a mapping
+    ``image_id -> [Detection, ...]``.
+    """
+    return evaluate_report(dataset, predictions).metrics
+
+
+def evaluate_report(dataset: CocoDataset, predictions: Predictions) -> EvaluationReport:
+    if isinstance(predictions, Mapping):
+        results = detections_to_results(predictions)
+    else:
+        results = list(predictions)
+    results = check_results(results, image_ids=[e.id for e in dataset.images])
+
+    cat_map50, cat_map, cat_ap = _coco_map(dataset, results, combined=False)
+    dir_map50, dir_map, dir_ap = _coco_map(dataset, results, combined=True)
+    matched, correct, confusion = match_directions(dataset, results)
+    if not dataset.annotations:
+        accuracy: float | None = None
+    else:
+        accuracy = correct / matched if matched else 0.0
+    per_class = {}
+    for name, (ap50, ap) in zip(CATEGORIES, cat_ap, strict=True):
+        per_class[name] = {"ap50": ap50, "ap50_95": ap}
+    for name, (ap50, ap) in zip(COMBINED_LABELS, dir_ap, strict=True):
+        per_class[name] = {"ap50": ap50, "ap50_95": ap}
+    metrics = {
+        "category": {"map50": cat_map50, "map50_95": cat_map},
+        "category_direction": {"map50": dir_map50, "map50_95": dir_map},
+        "direction_accuracy": accuracy,
+        "per_class": per_class,
+    }
+    return EvaluationReport(
+        metrics=metrics,
+        images=len(dataset.images),
+        ground_truth=len(dataset.annotations),
+        predictions=len(results),
+        matched=matched,
+        direction_correct=correct,
+        direction_confusion=confusion,
+    )
+
+
+# ------------------------------------------------------------------------- COCO mAP
+def _class_id(category_id: int, direction: int, combined: bool) -> int:
+    return (category_id - 1) * NUM_DIRECTIONS + direction + 1 if combined else category_id
+
+
+def _coco_map(
+    dataset: CocoDataset, results: list[dict[str, Any]], *, combined: bool
+) -> tuple[float | None, float | None, list[tuple[float | None, float | None]]]:
+    """(mAP50, mAP50:95, per-class [(AP50, AP50:95)]) for 3 or 12 classes."""
+    # pycocotools prints progress on stdout; keep it quiet.
+    with contextlib.redirect_stdout(io.StringIO()):
+        from pycocotools.coco import COCO
+        from pycocotools.cocoeval import COCOeval
+
+    names = COMBINED_LABELS if combined else CATEGORIES
+    categories = [{"id": i + 1, "name": n} for i, n in enumerate(names)]
+    gt = {
+        "images": [{"id": e.id, "width": e.width, "height": e.height} for e in dataset.images],
+        "annotations": [
+            {
+                "id": index + 1,
+                "image_id": a.image_id,
+                "category_id": _class_id(a.category_id, a.direction, combined),
+                "bbox": list(a.bbox),
+                "area": a.area,
+                "iscrowd": 0,
+            }
+            for index, a in enumerate(dataset.annotations)
+        ],
+        "categories": categories,
+    }
+    counts = np.zeros(len(names), dtype=int)
+    for ann in gt["annotations"]:
+        counts[ann["category_id"] - 1] += 1
+    if not results:
+        per = [(0.0, 0.0) if n else (None, None) for n in counts]
+        value = 0.0 if counts.sum() else None
+        return value, value, per
+
+    dt_list = [
+        {
+            "image_id": r["image_id"],
+            "category_id": _class_id(r["category_id"], r["direction"], combined),
+            "bbox": [float(v) for v in r["bbox"]],
+            "score": float(r["score"]),
+        }
+        for r in copy.deepcopy(results)
+    ]
+    with contextlib.redirect_stdout(io.StringIO()):
+        coco_gt = COCO()
+        coco_gt.dataset = gt
+        coco_gt.createIndex()
+        coco_dt = coco_gt.loadRes(dt_list)
+        evaluator = COCOeval(coco_gt, coco_dt, iouType="bbox")
+        evaluator.evaluate()
+        evaluator.accumulate()
+    # precision: [IoU thresholds T, recall points R, classes K, area ranges A, max dets M]
+    precision = evaluator.eval["precision"][:, :, :, 0, -1]
+    per: list[tuple[float | None, float | None]] = []
+    for k in range(len(names)):
+        per.append((_mean_valid(precision[0, :, k]), _mean_valid(precision[:, :, k])))
+    return _mean_valid(precision[0]), _mean_valid(precision), per
+
+
+def _mean_valid(values: np.ndarray) -> float | None:
+    valid = values[values > -1]
+    return float(np.mean(valid)) if valid.size else None
+
+
+# ---------------------------------------------------------------- direction accuracy
+def box_iou(a_xywh: np.ndarray, b_xywh: np.ndarray) -> np.ndarray:
+    """IoU matrix (len(a), len(b)) of COCO ``[x, y, w, h]`` boxes."""
+    a = np.asarray(a_xywh, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b_xywh, dtype=np.float64).reshape(-1, 4)
+    ax1, ay1 = a[:, 0] + a[:, 2], a[:, 1] + a[:, 3]
+    bx1, by1 = b[:, 0] + b[:, 2], b[:, 1] + b[:, 3]
+    iw = np.clip(
+        np.minimum(ax1[:, None], bx1[None]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None
+    )
+    ih = np.clip(
+        np.minimum(ay1[:, None], by1[None]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None
+    )
+    inter = iw * ih
+    union = (a[:, 2] * a[:, 3])[:, None] + (b[:, 2] * b[:, 3])[None] - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+def match_directions(
+    dataset: CocoDataset, results: Sequence[Mapping[str, Any]], iou_threshold: float = MATCH_IOU
+) -> tuple[int, int, np.ndarray]:
+    """Greedy matching by descending score, per image and category. Returns (matched, with
+    the right direction, 4x4 confusion of true x predicted direction)."""
+    confusion = np.zeros((NUM_DIRECTIONS, NUM_DIRECTIONS), dtype=int)
+    gt_by_key: dict[tuple[int, int], list[tuple[list[float], int]]] = {}
+    for a in dataset.annotations:
+        gt_by_key.setdefault((a.image_id, a.category_id), []).append((list(a.bbox), a.direction))
+    dt_by_key: dict[tuple[int, int], list[Mapping[str, Any]]] = {}
+    for r in results:
+        dt_by_key.setdefault((int(r["image_id"]), int(r["category_id"])), []).append(r)
+    for key, dts in dt_by_key.items():
+        gts = gt_by_key.get(key)
+        if not gts:
+            continue
+        dts = sorted(dts, key=lambda r: -float(r["score"]))
+        iou = box_iou(np.array([d["bbox"] for d in dts]), np.array([g[0] for g in gts]))
+        taken = np.zeros(len(gts), dtype=bool)
+        for i, det in enumerate(dts):
+            row = np.where(taken, -1.0, iou[i])
+            j = int(np.argmax(row))
+            if row[j] >= iou_threshold:
+                taken[j] = True
+                confusion[gts[j][1], int(det["direction"])] += 1
+    matched = int(confusion.sum())
+    return matched, int(np.trace(confusion)), confusion
+
+
+# --------------------------------------------------------------------------- table
+def _pct(value: float | None) -> str:
+    return "   n/a" if value is None else f"{100.0 * value:6.1f}"
+
+
+def format_report(report: EvaluationReport) -> str:
+    """The figures as a plain-text table (percent)."""
+    m = report.metrics
+    lines = [
+        f"images {report.images}, ground-truth parts {report.ground_truth}, "
+        f"predictions {report.predictions}, matched (IoU>=0.5, same category) {report.matched}",
+        "",
+        f"{'metric':<34}{'mAP50 %':>9}{'mAP50:95 %':>12}",
+        f"{'(a) category (3 classes)':<34}{_pct(m['category']['map50']):>9}"
+        f"{_pct(m['category']['map50_95']):>12}",
+        f"{'(b) category x direction (12)':<34}{_pct(m['category_direction']['map50']):>9}"
+        f"{_pct(m['category_direction']['map50_95']):>12}",
+        f"{'(c) direction accuracy, matched':<34}{_pct(m['direction_accuracy']):>9}",
+        "",
+        f"{'class':<16}{'AP50 %':>9}{'AP50:95 %':>12}",
+    ]
+    for name, ap in m["per_class"].items():
+        lines.append(f"{name:<16}{_pct(ap['ap50']):>9}{_pct(ap['ap50_95']):>12}")
+    lines += ["", "direction confusion (rows true 0..3, columns predicted 0..3):"]
+    for d, row in enumerate(report.direction_confusion):
+        lines.append(f"  {d}: " + " ".join(f"{int(v):6d}" for v in row))
+    return "\n".join(lines)
+
+
+__all__ = [
+    "CATEGORY_IDS",
+    "COMBINED_LABELS",
+    "EvaluationReport",
+    "box_iou",
+    "evaluate",
+    "evaluate_report",
+    "format_report",
+    "match_directions",
+]

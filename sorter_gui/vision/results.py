@@ -1,0 +1,135 @@
+"""Detector output as COCO results: ``{"image_id", "category_id", "bbox", "score",
+"direction", "angle"?}`` per detection, in a JSON list (what ``sorter-detect`` writes and
+``sorter-eval`` reads)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from sorter_gui.fileio import atomic_write_json
+from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS, Detection
+
+
+class PredictionsError(ValueError):
+    """A predictions file or list that cannot be evaluated."""
+
+
+def detection_to_result(image_id: int, detection: Detection) -> dict[str, Any]:
+    x0, y0, x1, y1 = detection.box_xyxy
+    result: dict[str, Any] = {
+        "image_id": int(image_id),
+        "category_id": int(detection.category) + 1,
+        "bbox": [
+            round(float(x0), 2),
+            round(float(y0), 2),
+            round(float(x1 - x0), 2),
+            round(float(y1 - y0), 2),
+        ],
+        "score": round(float(detection.score), 5),
+        "direction": int(detection.direction),
+    }
+    if detection.angle_deg is not None:
+        result["angle"] = round(float(detection.angle_deg), 2)
+    return result
+
+
+def detections_to_results(
+    detections_by_image: Mapping[int, Iterable[Detection]],
+) -> list[dict[str, Any]]:
+    return [
+        detection_to_result(image_id, d)
+        for image_id, detections in detections_by_image.items()
+        for d in detections
+    ]
+
+
+def result_to_detection(result: Mapping[str, Any]) -> Detection:
+    x, y, w, h = (float(v) for v in result["bbox"])
+    angle = result.get("angle")
+    return Detection(
+        box_xyxy=(x, y, x + w, y + h),
+        category=int(result["category_id"]) - 1,
+        direction=int(result["direction"]),
+        score=float(result["score"]),
+        angle_deg=None if angle is None else float(angle),
+    )
+
+
+def check_results(
+    results: Any, *, image_ids: Iterable[int] | None = None, source: str = "predictions"
+) -> list[dict[str, Any]]:
+    """Validate a COCO results list; returns it as a list of plain dicts.
+
+    Raises :class:`PredictionsError` naming the entry and what was expected.
+    """
+    if not isinstance(results, list):
+        raise PredictionsError(f"{source}: expected a JSON list of COCO results")
+    known = set(image_ids) if image_ids is not None else None
+    checked: list[dict[str, Any]] = []
+    for index, raw in enumerate(results):
+        where = f"{source}: result [{index}]"
+        if not isinstance(raw, dict):
+            raise PredictionsError(f"{where}: expected an object")
+        for key in ("image_id", "category_id", "bbox", "score", "direction"):
+            if key not in raw:
+                raise PredictionsError(f"{where}: '{key}' is missing")
+        image_id, category_id, direction = raw["image_id"], raw["category_id"], raw["direction"]
+        if not _is_int(image_id):
+            raise PredictionsError(f"{where}: 'image_id' must be an integer (got {image_id!r})")
+        if known is not None and image_id not in known:
+            raise PredictionsError(f"{where}: image_id {image_id} is not in the dataset")
+        if not _is_int(category_id) or not 1 <= category_id <= len(CATEGORIES):
+            raise PredictionsError(
+                f"{where}: 'category_id' must be 1..{len(CATEGORIES)} (got {category_id!r})"
+            )
+        if not _is_int(direction) or not 0 <= direction < NUM_DIRECTIONS:
+            raise PredictionsError(f"{where}: 'direction' must be 0..3 (got {direction!r})")
+        bbox = raw["bbox"]
+        if (
+            not isinstance(bbox, list | tuple)
+            or len(bbox) != 4
+            or not all(_is_number(v) for v in bbox)
+            or bbox[2] < 0
+            or bbox[3] < 0
+        ):
+            raise PredictionsError(f"{where}: 'bbox' must be [x, y, w >= 0, h >= 0] (got {bbox!r})")
+        if not _is_number(raw["score"]):
+            raise PredictionsError(f"{where}: 'score' must be a finite number")
+        angle = raw.get("angle")
+        if angle is not None and not _is_number(angle):
+            raise PredictionsError(f"{where}: 'angle' must be a finite number (got {angle!r})")
+        checked.append(dict(raw))
+    return checked
+
+
+def load_results(
+    path: str | Path, *, image_ids: Iterable[int] | None = None
+) -> list[dict[str, Any]]:
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise PredictionsError(f"{p}: predictions file not found") from None
+    except json.JSONDecodeError as exc:
+        raise PredictionsError(
+            f"{p}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
+        ) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PredictionsError(f"{p}: cannot read: {exc}") from None
+    return check_results(data, image_ids=image_ids, source=str(p))
+
+
+def save_results(path: str | Path, results: Sequence[Mapping[str, Any]]) -> Path:
+    return atomic_write_json(path, [dict(r) for r in results], indent=None)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)

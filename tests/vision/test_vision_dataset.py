@@ -1,0 +1,99 @@
+"""COCO round-trip and validation errors of the dataset format."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from vision_helpers import make_dataset
+
+from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, DatasetError
+
+
+def edit_json(root: Path, change) -> None:
+    path = root / ANNOTATIONS_FILE
+    data = json.loads(path.read_text())
+    change(data)
+    path.write_text(json.dumps(data))
+
+
+def test_round_trip_keeps_every_field(tmp_path: Path) -> None:
+    original = make_dataset(tmp_path / "a", images=3)
+    loaded = CocoDataset.load(tmp_path / "a")
+    assert loaded.images == original.images
+    assert len(loaded.annotations) == len(original.annotations) == 2 + 3 + 4
+    for a, b in zip(loaded.annotations, original.annotations, strict=True):
+        assert (a.id, a.image_id, a.category_id, a.direction) == (
+            b.id,
+            b.image_id,
+            b.category_id,
+            b.direction,
+        )
+        assert np.allclose(a.bbox, b.bbox, atol=1e-3)
+        assert a.angle == pytest.approx(b.angle, abs=1e-3)
+    # saving elsewhere copies the images and gives the same document
+    loaded.save(tmp_path / "b")
+    again = CocoDataset.load(tmp_path / "b")
+    assert again.to_dict() == loaded.to_dict()
+    data = json.loads((tmp_path / "b" / ANNOTATIONS_FILE).read_text())
+    assert [c["name"] for c in data["categories"]] == ["stabilivolt", "drcode", "inductance"]
+    assert {"category_id", "bbox", "direction", "angle", "area", "iscrowd"} <= set(
+        data["annotations"][0]
+    )
+
+
+def test_sample_arrays_for_training(tmp_path: Path) -> None:
+    dataset = make_dataset(tmp_path, images=2)
+    sample = dataset[1]
+    assert sample.image.shape == (240, 256, 3) and sample.image.dtype == np.uint8
+    assert sample.boxes_xyxy.shape == (3, 4) and sample.boxes_xyxy.dtype == np.float32
+    assert sample.categories.tolist() == [0, 1, 2]
+    assert sample.directions.tolist() == [0, 1, 2]
+    assert not np.isnan(sample.angles).any()
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (lambda d: d["annotations"][0].update(category_id=7), "unknown category_id 7"),
+        (lambda d: d["annotations"][0].update(direction=4), "bad direction 4"),
+        (lambda d: d["annotations"][0].pop("direction"), "'direction' is missing"),
+        (lambda d: d["annotations"][0].update(bbox=[200, 10, 80, 20]), "outside the 256x240"),
+        (lambda d: d["annotations"][0].update(bbox=[1, 2, 3]), "'bbox' must be [x, y, w, h]"),
+        (lambda d: d["annotations"][0].update(image_id=99), "no image with id 99"),
+        (lambda d: d["annotations"][0].update(angle=90.0), "means direction 2"),
+        (lambda d: d["images"][0].update(width=0), "'width' must be a positive integer"),
+        (lambda d: d.pop("images"), "expected a list under 'images'"),
+        (lambda d: d["categories"][0].update(name="resistor"), "unknown category 1 'resistor'"),
+    ],
+)
+def test_validation_errors_name_the_problem(tmp_path: Path, change, expected: str) -> None:
+    make_dataset(tmp_path, images=1)
+    edit_json(tmp_path, change)
+    with pytest.raises(DatasetError) as info:
+        CocoDataset.load(tmp_path)
+    assert expected in str(info.value)
+    assert ANNOTATIONS_FILE in str(info.value)
+
+
+def test_missing_image_and_malformed_json(tmp_path: Path) -> None:
+    make_dataset(tmp_path, images=2)
+    (tmp_path / "img_001.png").unlink()
+    with pytest.raises(DatasetError, match=r"image id 2 \(img_001.png\): image file .* is missing"):
+        CocoDataset.load(tmp_path)
+    (tmp_path / ANNOTATIONS_FILE).write_text('{"images": [}')
+    with pytest.raises(DatasetError, match=r"not valid JSON \(line 1, column 13"):
+        CocoDataset.load(tmp_path)
+    with pytest.raises(DatasetError, match="annotation file not found"):
+        CocoDataset.load(tmp_path / "nowhere")
+
+
+def test_every_problem_is_listed(tmp_path: Path) -> None:
+    make_dataset(tmp_path, images=2)
+    edit_json(tmp_path, lambda d: [a.update(direction=9) for a in d["annotations"]])
+    with pytest.raises(DatasetError) as info:
+        CocoDataset.load(tmp_path)
+    assert len(info.value.problems) == 5
+    assert "(and" not in str(info.value)
