@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from sorter_gui.calibration.lens import LensModel
 from sorter_gui.hardware.arm import gripper_r_for_part
 
 
@@ -24,10 +25,14 @@ class PlanarMapping:
 
     ``pixel_to_table`` is the 3x3 homography from pixels to millimetres. Angles in the image are
     counter-clockwise on screen (v points down); on the table, counter-clockwise seen from above.
+
+    ``lens`` (optional) corrects lens distortion first: observed pixels are undistorted, then the
+    homography maps the ideal pixels to the table.
     """
 
     pixel_to_table_h: np.ndarray
     gripper_offset_deg: float = 0.0
+    lens: LensModel | None = None
 
     def __post_init__(self) -> None:
         h = np.asarray(self.pixel_to_table_h, dtype=np.float64)
@@ -40,10 +45,20 @@ class PlanarMapping:
         return np.linalg.inv(self.pixel_to_table_h)
 
     def pixel_to_table(self, uv: ArrayLike) -> np.ndarray:
+        if self.lens is not None:
+            uv = self.lens.undistort(uv)
         return apply_homography(self.pixel_to_table_h, uv)
 
     def table_to_pixel(self, xy: ArrayLike) -> np.ndarray:
-        return apply_homography(self.table_to_pixel_h, xy)
+        uv = apply_homography(self.table_to_pixel_h, xy)
+        return uv if self.lens is None else self.lens.distort(uv)
+
+    def jacobian(self, u: float, v: float, step_px: float = 0.5) -> np.ndarray:
+        """d(x, y)/d(u, v) in mm per pixel at pixel (u, v), by central differences."""
+        p = np.array([u, v], dtype=np.float64)
+        e = np.eye(2) * step_px
+        t = self.pixel_to_table(np.stack([p + e[0], p - e[0], p + e[1], p - e[1]]))
+        return np.column_stack([t[0] - t[1], t[2] - t[3]]) / (2 * step_px)
 
     def table_angle(self, u: float, v: float, image_angle_deg: float) -> float:
         """The table angle (deg, CCW from +x, in [0, 180)) of an axis drawn at ``image_angle_deg``
