@@ -1,0 +1,154 @@
+"""``sorter-dataset``: generate, check and look at datasets.
+
+sorter-dataset synth --images 200 --seed 1 --out data/synth [--width 1280 --height 1024]
+sorter-dataset check data/synth
+sorter-dataset show data/synth --out sheet.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+
+from sorter_gui.log import setup_logging
+from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, DatasetError
+from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS
+from sorter_gui.vision.synth_dataset import IMAGE_FORMATS, default_workers, write_synth_dataset
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sorter-dataset", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    synth = sub.add_parser("synth", help="render a synthetic dataset with exact labels")
+    synth.add_argument("--images", type=positive_int, required=True, help="number of images")
+    synth.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    synth.add_argument("--out", type=Path, required=True, help="output folder")
+    synth.add_argument("--width", type=positive_int, default=1280)
+    synth.add_argument("--height", type=positive_int, default=1024)
+    synth.add_argument("--format", choices=IMAGE_FORMATS, default="png", help="image files")
+    synth.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        help=f"processes (default {default_workers()})",
+    )
+    synth.add_argument("--force", action="store_true", help="replace a dataset already in --out")
+
+    check = sub.add_parser("check", help="validate a dataset folder, decoding every image")
+    check.add_argument("directory", type=Path)
+
+    show = sub.add_parser("show", help="draw a contact sheet of labelled images")
+    show.add_argument("directory", type=Path)
+    show.add_argument("--out", type=Path, required=True, help="image file to write (.png/.jpg)")
+    show.add_argument("--max-images", type=positive_int, default=16)
+    show.add_argument("--columns", type=positive_int, default=4)
+    show.add_argument("--tile-width", type=positive_int, default=400)
+    return parser
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    if (args.out / ANNOTATIONS_FILE).exists() and not args.force:
+        return fail(f"{args.out} already holds a dataset (pass --force to replace it)")
+    if args.width < 32 or args.height < 32:
+        return fail(f"image size must be at least 32x32 (got {args.width}x{args.height})")
+    started = time.perf_counter()
+    dataset = write_synth_dataset(
+        args.out,
+        args.images,
+        args.seed,
+        args.width,
+        args.height,
+        image_format=args.format,
+        workers=args.workers,
+    )
+    elapsed = time.perf_counter() - started
+    print(
+        f"wrote {len(dataset.images)} images, {len(dataset.annotations)} parts to {args.out} "
+        f"in {elapsed:.1f} s ({len(dataset.images) / elapsed:.1f} images/s)"
+    )
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    dataset = CocoDataset.load(args.directory, validate=False)
+    problems = dataset.problems(source=str(args.directory / ANNOTATIONS_FILE))
+    if not any("is missing" in p for p in problems):
+        problems += dataset.check_image_files()
+    if problems:
+        for problem in problems:
+            print(problem, file=sys.stderr)
+        print(f"{args.directory}: {len(problems)} problems", file=sys.stderr)
+        return 1
+    print(summary(dataset, args.directory))
+    return 0
+
+
+def summary(dataset: CocoDataset, where: Path) -> str:
+    per_cat = Counter(a.category for a in dataset.annotations)
+    per_dir = Counter(a.direction for a in dataset.annotations)
+    sizes = Counter((e.width, e.height) for e in dataset.images)
+    lines = [
+        f"{where}: OK, {len(dataset.images)} images, {len(dataset.annotations)} parts",
+        "  sizes: " + ", ".join(f"{w}x{h} ({n})" for (w, h), n in sorted(sizes.items())),
+        "  categories: " + ", ".join(f"{n} {per_cat[i]}" for i, n in enumerate(CATEGORIES)),
+        "  directions: " + ", ".join(f"{d}: {per_dir[d]}" for d in range(NUM_DIRECTIONS)),
+    ]
+    return "\n".join(lines)
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from sorter_gui.vision.draw import save_contact_sheet
+
+    if args.out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        return fail(f"{args.out}: the contact sheet must be a .png or .jpg file")
+    dataset = CocoDataset.load(args.directory)
+    if not dataset.images:
+        return fail(f"{args.directory}: the dataset has no images")
+    save_contact_sheet(
+        dataset,
+        args.out,
+        columns=args.columns,
+        tile_width=args.tile_width,
+        max_images=args.max_images,
+    )
+    shown = min(args.max_images, len(dataset.images))
+    print(f"wrote {args.out} ({shown} of {len(dataset.images)} images)")
+    return 0
+
+
+def fail(message: str) -> int:
+    print(f"sorter-dataset: error: {message}", file=sys.stderr)
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_logging("WARNING")
+    commands = {"synth": cmd_synth, "check": cmd_check, "show": cmd_show}
+    try:
+        return commands[args.command](args)
+    except DatasetError as exc:
+        return fail(str(exc).replace("\n", "; "))
+    except (OSError, ValueError) as exc:
+        return fail(str(exc))
+    except KeyboardInterrupt:
+        return fail("interrupted")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

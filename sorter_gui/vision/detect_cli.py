@@ -1,0 +1,140 @@
+"""``sorter-detect``: run a detector over an image or a folder and write COCO results.
+
+    sorter-detect IMAGE|DIR --detector classic [--json OUT] [--draw OUT_DIR]
+    sorter-detect IMAGE|DIR --model model.pt [--steps 4 --device cuda --score-threshold 0.5]
+
+When DIR holds an ``annotations.json``, its images are used and each result's ``image_id``
+matches the dataset, so the JSON goes straight into ``sorter-eval``. Otherwise the image
+files of DIR are taken in name order and numbered from 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+
+from sorter_gui.vision.dataset import ANNOTATIONS_FILE, IMAGE_SUFFIXES, CocoDataset, DatasetError
+from sorter_gui.vision.detection import Detector
+from sorter_gui.vision.results import detection_to_result, save_results
+
+
+class InputError(ValueError):
+    """Bad command-line input (shown as one line)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sorter-detect", description=__doc__.split("\n")[0])
+    parser.add_argument("input", type=Path, help="an image file or a folder of images / dataset")
+    parser.add_argument(
+        "--detector", choices=("classic",), default=None, help="built-in detector (default)"
+    )
+    parser.add_argument("--model", type=Path, default=None, help="DiffDDet checkpoint")
+    parser.add_argument("--steps", type=int, default=1, help="DiffDDet sampling steps")
+    parser.add_argument("--device", default="cpu", help="DiffDDet torch device")
+    parser.add_argument("--score-threshold", type=float, default=None, help="drop lower scores")
+    parser.add_argument("--json", type=Path, default=None, help="write COCO results here")
+    parser.add_argument("--draw", type=Path, default=None, help="write overlay images here")
+    return parser
+
+
+def make_detector(args: argparse.Namespace) -> Detector:
+    if args.model is not None and args.detector is not None:
+        raise InputError("give either --detector or --model, not both")
+    if args.steps < 1:
+        raise InputError(f"--steps must be at least 1 (got {args.steps})")
+    if args.score_threshold is not None and not 0.0 <= args.score_threshold <= 1.0:
+        raise InputError(f"--score-threshold must be in [0, 1] (got {args.score_threshold})")
+    if args.model is not None:
+        if not args.model.is_file():
+            raise InputError(f"{args.model}: model file not found")
+        try:
+            from sorter_gui.vision.diffddet import load_detector
+        except ImportError as exc:
+            raise InputError(f"the DiffDDet detector is not available: {exc}") from None
+        threshold = 0.5 if args.score_threshold is None else args.score_threshold
+        try:
+            return load_detector(
+                args.model, device=args.device, steps=args.steps, score_threshold=threshold
+            )
+        except (ValueError, OSError, RuntimeError) as exc:
+            # CheckpointError is a ValueError subclass or similar; show it in one line
+            raise InputError(f"{args.model}: {exc}") from None
+    from sorter_gui.vision.classic import ClassicDetector
+
+    threshold = 0.0 if args.score_threshold is None else args.score_threshold
+    return ClassicDetector(score_threshold=threshold)
+
+
+def list_inputs(path: Path) -> list[tuple[int, Path]]:
+    """(image_id, file) for an image, a dataset folder or a plain folder of images."""
+    if path.is_file():
+        if path.suffix.lower() not in IMAGE_SUFFIXES:
+            raise InputError(f"{path}: not an image file (expected one of {IMAGE_SUFFIXES})")
+        return [(1, path)]
+    if not path.is_dir():
+        raise InputError(f"{path}: no such image file or folder")
+    if (path / ANNOTATIONS_FILE).is_file():
+        dataset = CocoDataset.load(path)
+        return [(e.id, dataset.image_path(e)) for e in dataset.images]
+    files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise InputError(f"{path}: the folder holds no images")
+    return list(enumerate(files, start=1))
+
+
+def run(args: argparse.Namespace) -> int:
+    inputs = list_inputs(args.input)
+    detector = make_detector(args)
+    from sorter_gui.vision.draw import draw_detections
+
+    results = []
+    elapsed = 0.0
+    for image_id, file in inputs:
+        image = cv2.imread(str(file), cv2.IMREAD_COLOR)
+        if image is None:
+            raise InputError(f"{file}: cannot be read as an image")
+        started = time.perf_counter()
+        detections = detector.detect(image)
+        elapsed += time.perf_counter() - started
+        for d in detections:
+            results.append(dict(detection_to_result(image_id, d), file_name=file.name))
+        if args.json is None:
+            print(f"{file.name} (image_id {image_id}): {len(detections)} parts")
+            for d in detections:
+                x0, y0, x1, y1 = d.box_xyxy
+                angle = "" if d.angle_deg is None else f" angle {d.angle_deg:5.1f}"
+                print(
+                    f"  {d.label:<13} score {d.score:.2f} box [{x0:.0f}, {y0:.0f}, {x1:.0f},"
+                    f" {y1:.0f}]{angle}"
+                )
+        if args.draw is not None:
+            from sorter_gui.vision.dataset import write_image
+
+            write_image(args.draw / f"{file.stem}.png", draw_detections(image, detections))
+    if args.json is not None:
+        save_results(args.json, results)
+    print(
+        f"{detector.name}: {len(results)} detections in {len(inputs)} images, "
+        f"{1000.0 * elapsed / len(inputs):.1f} ms per image"
+        + ("" if args.json is None else f"; wrote {args.json}"),
+        file=sys.stderr if args.json is None else sys.stdout,
+    )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return run(args)
+    except (InputError, DatasetError, OSError) as exc:
+        print(f"sorter-detect: error: {str(exc).replace(chr(10), '; ')}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

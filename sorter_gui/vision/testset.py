@@ -1,0 +1,77 @@
+"""The fixed synthetic test set every detector benchmark is scored on.
+
+200 images, seed :data:`TEST_SET_SEED`, rendered at whatever resolution the benchmark needs
+(the classical baseline at 1280x1024 and 640x512, DiffDDet at 640x512): the same seeds give the
+same scenes at every resolution. Generated once into a cache folder and reused while its
+``info`` matches.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from pathlib import Path
+
+from sorter_gui.vision.dataset import CocoDataset, DatasetError
+from sorter_gui.vision.synth_dataset import write_synth_dataset
+
+log = logging.getLogger(__name__)
+
+TEST_SET_SEED = 20240613
+TEST_SET_IMAGES = 200
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("SORTER_TESTSET_CACHE") or os.path.join(
+        tempfile.gettempdir(), "sorter_gui_testsets"
+    )
+    return Path(base)
+
+
+def test_set_dir(
+    images: int = TEST_SET_IMAGES,
+    seed: int = TEST_SET_SEED,
+    width: int = 1280,
+    height: int = 1024,
+    cache_dir: str | Path | None = None,
+) -> Path:
+    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    return root / f"synth_s{seed}_n{images}_{width}x{height}"
+
+
+def make_test_set(
+    out_dir: str | Path | None = None,
+    images: int = TEST_SET_IMAGES,
+    seed: int = TEST_SET_SEED,
+    width: int = 1280,
+    height: int = 1024,
+    *,
+    workers: int | None = None,
+) -> CocoDataset:
+    """The test set in ``out_dir`` (default: a cache folder under the temp dir), generated if
+    it is missing or was generated with other parameters."""
+    out = Path(out_dir) if out_dir is not None else test_set_dir(images, seed, width, height)
+    wanted = {"seed": seed, "images": images, "width": width, "height": height}
+    if (out / "annotations.json").is_file():
+        try:
+            existing = CocoDataset.load(out)
+        except DatasetError as exc:
+            log.warning("regenerating the test set in %s: %s", out, exc)
+        else:
+            if all(existing.info.get(k) == v for k, v in wanted.items()):
+                return existing
+            log.info("regenerating the test set in %s: other parameters", out)
+        _remove_generated(out)
+    log.info(
+        "generating the %d-image test set (seed %d, %dx%d) in %s", images, seed, width, height, out
+    )
+    return write_synth_dataset(out, images, seed, width, height, workers=workers)
+
+
+def _remove_generated(folder: Path) -> None:
+    """Delete what :func:`write_synth_dataset` wrote there, and nothing else."""
+    for path in folder.glob("synth_*.*"):
+        if path.suffix in (".png", ".jpg"):
+            path.unlink()
+    (folder / "annotations.json").unlink(missing_ok=True)
