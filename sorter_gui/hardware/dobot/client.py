@@ -1,0 +1,566 @@
+"""``DobotMagician``: the :class:`~sorter_gui.hardware.arm.Arm` backend for a real DOBOT Magician
+(or its emulator) over its serial protocol.
+
+Motions, gripper changes and dwells are queued commands; a blocking call enqueues and then waits
+until the firmware's current index reaches the command's index, reading the alarms in the same
+loop, with a timeout derived from the distance and the speed. At most ``max_outstanding`` queued
+commands are in flight. A lost queued ack is never answered by resending blindly: the client
+waits until everything acknowledged before it has run, then watches the index for as long as
+the command should take, and only resends when the index shows it was never enqueued.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from sorter_gui.hardware.arm import (
+    Arm,
+    ArmAlarm,
+    ArmError,
+    ArmLimits,
+    ArmStopped,
+    GripperState,
+    MoveMode,
+    PickParams,
+    Pose,
+)
+from sorter_gui.hardware.dobot import protocol as p
+from sorter_gui.hardware.dobot.link import NoReply, SerialLink, auto_detect_port
+from sorter_gui.hardware.dobot.motion import MotionParams, motion_time_s
+
+log = logging.getLogger(__name__)
+
+PTP_MODE = {
+    MoveMode.JUMP: p.PtpMode.JUMP_XYZ,
+    MoveMode.MOVJ: p.PtpMode.MOVJ_XYZ,
+    MoveMode.MOVL: p.PtpMode.MOVL_XYZ,
+}
+GRIPPER_BYTES = {
+    GripperState.OPEN: (True, False),
+    GripperState.CLOSED: (True, True),
+    GripperState.OFF: (False, False),
+}
+DEFAULT_LIMITS = ArmLimits()
+DEFAULT_HOME = Pose(200.0, 0.0, 50.0, 0.0)
+DEFAULT_PICK = PickParams()
+HOMING_EXTRA_S = 4.0  # homing runs a slow search the motion model does not cover
+FORCE_STOP_AND_CLEAR = (
+    p.queue_control(p.Cmd.QUEUE_FORCE_STOP).encode() + p.queue_control(p.Cmd.QUEUE_CLEAR).encode()
+)
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    name: str
+    serial_number: str
+    version: tuple[int, ...]
+
+
+@dataclass
+class _Pending:
+    index: int
+    duration_s: float  # expected in the arm's time
+    what: str
+
+
+class DobotMagician(Arm):
+    """A DOBOT Magician with a pneumatic gripper on a serial port.
+
+    Parameters
+    ----------
+    port:
+        Serial device; ``None`` finds the arm by its USB VID/PID.
+    time_scale:
+        How fast the arm's clock runs relative to ours: only the emulator runs faster (e.g.
+        0.01); it scales the wait timeouts, nothing is sent differently.
+    request_timeout_s, retries:
+        Per-request reply timeout and the number of retries of reads and immediate sets.
+    max_outstanding:
+        Bound on queued commands sent but not yet finished (the firmware queue holds ~32).
+    settle_s:
+        Extra time watched after a lost queued ack before deciding it was never enqueued.
+    clear_on_connect:
+        Run the full startup (clear alarms and queue, start execution, set parameters). Off for
+        tools that only read the state (``sorter-arm pose``/``alarms``).
+    """
+
+    name = "dobot"
+
+    def __init__(
+        self,
+        port: str | None = None,
+        *,
+        limits: ArmLimits = DEFAULT_LIMITS,
+        speed_mm_s: float = 200.0,
+        acceleration_mm_s2: float = 200.0,
+        jump_height_mm: float = 20.0,
+        z_limit_mm: float = 100.0,
+        home_pose: Pose = DEFAULT_HOME,
+        time_scale: float = 1.0,
+        request_timeout_s: float = 0.3,
+        retries: int = 2,
+        max_outstanding: int = 16,
+        poll_interval_s: float = 0.01,
+        settle_s: float = 0.5,
+        clear_on_connect: bool = True,
+        link_factory: Callable[..., SerialLink] = SerialLink,
+    ) -> None:
+        if time_scale <= 0:
+            raise ValueError(f"time_scale must be > 0, got {time_scale}")
+        if not 1 <= max_outstanding <= 30:
+            raise ValueError(f"max_outstanding must be in 1..30, got {max_outstanding}")
+        self.port = port
+        self.limits = limits
+        self.home_pose = home_pose
+        self.time_scale = time_scale
+        self.request_timeout_s = request_timeout_s
+        self.retries = retries
+        self.max_outstanding = max_outstanding
+        self.poll_interval_s = poll_interval_s
+        self.settle_s = settle_s
+        self.clear_on_connect = clear_on_connect
+        self._link_factory = link_factory
+        self._motion = MotionParams(
+            xyz_velocity=speed_mm_s,
+            xyz_acceleration=acceleration_mm_s2,
+            jump_height=jump_height_mm,
+            z_limit=z_limit_mm,
+        )
+        self._link: SerialLink | None = None
+        self.info: DeviceInfo | None = None
+        # queue bookkeeping; the caller thread owns it, e-stop resets it under the lock
+        self._state_lock = threading.RLock()
+        self._pending: deque[_Pending] = deque()
+        self._last_index: int | None = None  # last acknowledged queued index
+        self._current = 0
+        self._queued_pose: Pose | None = None  # where the last queued motion ends
+        self._need_start = False
+        self._stopped = False  # stop() paused the queue; cleared when execution restarts
+        self._wakeup = threading.Event()
+        self.last_estop_write_s: float | None = None  # call -> force-stop frame written
+
+    # --- connection ------------------------------------------------------------------
+
+    def connect(self) -> None:
+        if self._link is not None:
+            return
+        port = self.port or auto_detect_port()
+        link = self._link_factory(port, timeout_s=self.request_timeout_s, retries=self.retries)
+        link.open()
+        self._link = link
+        try:
+            self.info = self._identify(link)
+            log.info(
+                "connected to %s (SN %s, firmware %s) on %s",
+                self.info.name,
+                self.info.serial_number,
+                ".".join(map(str, self.info.version)),
+                port,
+            )
+            if self.clear_on_connect:
+                self._startup()
+            else:
+                self._current = self._read_index()
+        except BaseException:
+            self._link = None
+            link.close()
+            raise
+
+    def _identify(self, link: SerialLink) -> DeviceInfo:
+        try:
+            name = p.unpack_string(link.request(p.get(p.Cmd.DEVICE_NAME)).params)
+        except NoReply:
+            if link.garbage_bytes or link.bytes_received:
+                raise ArmError(
+                    f"the device on {link.port} is talking, but not the DOBOT protocol "
+                    f"({link.bytes_received} bytes received, no valid reply to GetDeviceName)"
+                ) from None
+            raise ArmError(
+                f"no DOBOT answered on {link.port} (no reply to GetDeviceName within "
+                f"{link.timeout_s:g} s x {1 + link.retries}); is the arm on and is this its port?"
+            ) from None
+        serial_number = p.unpack_string(link.request(p.get(p.Cmd.DEVICE_SN)).params)
+        version = p.unpack_version(link.request(p.get(p.Cmd.DEVICE_VERSION)).params)
+        return DeviceInfo(name, serial_number, version)
+
+    def _startup(self) -> None:
+        link = self._require()
+        link.request(p.clear_alarms())
+        link.request(p.queue_control(p.Cmd.QUEUE_STOP))
+        link.request(p.queue_control(p.Cmd.QUEUE_CLEAR))
+        link.request(p.queue_control(p.Cmd.QUEUE_START))
+        h = self.home_pose
+        link.request(p.home_params(h.x, h.y, h.z, h.r))
+        link.request(p.ptp_joint_params((200.0,) * 4, (200.0,) * 4))
+        self._send_speed()
+        link.request(p.ptp_jump_params(self._motion.jump_height, self._motion.z_limit))
+        link.request(p.ptp_common_params(100.0, 100.0))
+        link.request(p.gripper(False, False, queued=False))  # pump off while idle
+        with self._state_lock:
+            self._pending.clear()
+            self._need_start = False
+            self._current = self._read_index()
+            self._queued_pose = self.pose()
+            self._last_index = self._sync_index()
+
+    def _sync_index(self) -> int:
+        """Learn the firmware's next queued index with a harmless queued WAIT 0 (resent until
+        acknowledged: running it twice does nothing)."""
+        link = self._require()
+        for _ in range(1 + self.retries):
+            try:
+                index = p.unpack_u64(link.request(p.wait_ms(0)).params)
+            except NoReply:
+                continue
+            self._pending.append(_Pending(index, 0.0, "WAIT 0 (sync)"))
+            return index
+        raise ArmError(f"the arm on {link.port} does not acknowledge queued commands")
+
+    def close(self) -> None:
+        link, self._link = self._link, None
+        if link is None:
+            return
+        if link.is_open and self.clear_on_connect:
+            try:  # pump off when idle, best effort
+                link.request(p.gripper(False, False, queued=False), retries=0)
+            except ArmError as exc:
+                log.debug("pump off on close: %s", exc)
+        link.close()
+
+    @property
+    def is_connected(self) -> bool:
+        return self._link is not None and self._link.is_open
+
+    def _require(self) -> SerialLink:
+        if self._link is None:
+            raise ArmError("the DOBOT is not connected (call connect() first)")
+        return self._link
+
+    @property
+    def link(self) -> SerialLink:
+        return self._require()
+
+    # --- reads and immediate sets ----------------------------------------------------
+
+    def pose(self) -> Pose:
+        reply = p.unpack_pose(self._require().request(p.get(p.Cmd.POSE)).params)
+        return Pose(reply.x, reply.y, reply.z, reply.r)
+
+    def joints(self) -> tuple[float, float, float, float]:
+        return p.unpack_pose(self._require().request(p.get(p.Cmd.POSE)).params).joints
+
+    def alarms(self) -> tuple[int, ...]:
+        return p.unpack_alarms(self._require().request(p.get(p.Cmd.ALARMS)).params)
+
+    def clear_alarms(self) -> None:
+        self._require().request(p.clear_alarms())
+
+    def _read_index(self, generation: int | None = None) -> int:
+        reply = self._require().request(p.get(p.Cmd.QUEUE_CURRENT_INDEX), generation=generation)
+        return p.unpack_u64(reply.params)
+
+    def set_speed(self, speed_mm_s: float, acceleration_mm_s2: float | None = None) -> None:
+        if not (math.isfinite(speed_mm_s) and speed_mm_s > 0):
+            raise ArmError(f"speed must be a positive number of mm/s, got {speed_mm_s}")
+        if acceleration_mm_s2 is not None and not (
+            math.isfinite(acceleration_mm_s2) and acceleration_mm_s2 > 0
+        ):
+            raise ArmError(f"acceleration must be a positive mm/s², got {acceleration_mm_s2}")
+        self._motion = replace(
+            self._motion,
+            xyz_velocity=speed_mm_s,
+            xyz_acceleration=acceleration_mm_s2 or self._motion.xyz_acceleration,
+        )
+        if self._link is not None:
+            self._send_speed()
+
+    def _send_speed(self) -> None:
+        m = self._motion
+        self._require().request(
+            p.ptp_coordinate_params(
+                m.xyz_velocity, m.r_velocity, m.xyz_acceleration, m.r_acceleration
+            )
+        )
+
+    # --- queued commands -------------------------------------------------------------
+
+    def home(self) -> None:
+        gen = self._begin()
+        start = self._queued_pose or self.pose()
+        duration = motion_time_s(start, self.home_pose, MoveMode.MOVJ, self._motion)
+        index = self._enqueue(p.home(), duration + HOMING_EXTRA_S, "HOME", gen)
+        self._queued_pose = self.home_pose
+        self._wait_for(index, gen)
+
+    def move_to(self, target: Pose, mode: MoveMode = MoveMode.JUMP) -> None:
+        self.limits.check(target)
+        gen = self._begin()
+        self._wait_for(self._queue_move(target, mode, gen), gen)
+
+    def set_gripper(self, state: GripperState) -> None:
+        gen = self._begin()
+        self._wait_for(self._queue_gripper(state, gen), gen)
+
+    def dwell(self, seconds: float) -> None:
+        if not (math.isfinite(seconds) and seconds >= 0):
+            raise ArmError(f"dwell must be a non-negative number of seconds, got {seconds}")
+        gen = self._begin()
+        self._wait_for(self._queue_wait(seconds, gen), gen)
+
+    def pick_and_place(self, pick: Pose, drop: Pose, params: PickParams = DEFAULT_PICK) -> None:
+        """The same cycle as :meth:`Arm.pick_and_place`, queued as a whole and waited on once;
+        every target is checked before the first command is sent. The pump is switched off at
+        the end (the arm is idle until the next cycle)."""
+        above = self.limits.fit_rotation(Pose(pick.x, pick.y, params.approach_z_mm, pick.r))
+        grasp = above.with_z(params.grip_z_mm)
+        release = self.limits.fit_rotation(Pose(drop.x, drop.y, params.drop_z_mm, above.r))
+        for target in (above, grasp, release):
+            self.limits.check(target)
+        gen = self._begin()
+        self._queue_move(above, MoveMode.JUMP, gen)
+        self._queue_gripper(GripperState.OPEN, gen)
+        self._queue_wait(params.dwell_s, gen)
+        self._queue_move(grasp, MoveMode.MOVL, gen)
+        self._queue_gripper(GripperState.CLOSED, gen)
+        self._queue_wait(params.dwell_s, gen)
+        self._queue_move(above, MoveMode.MOVL, gen)
+        self._queue_move(release, MoveMode.JUMP, gen)
+        self._queue_gripper(GripperState.OPEN, gen)
+        self._queue_wait(params.dwell_s, gen)
+        last = self._queue_gripper(GripperState.OFF, gen)
+        self._wait_for(last, gen)
+
+    def queue_move(self, target: Pose, mode: MoveMode = MoveMode.JUMP) -> int:
+        """Enqueue a checked move without waiting for it (waits only while ``max_outstanding``
+        commands are in flight); returns its queued index for :meth:`wait_for_index`."""
+        self.limits.check(target)
+        return self._queue_move(target, mode, self._begin())
+
+    def wait_for_index(self, index: int) -> None:
+        self._wait_for(index, self._begin())
+
+    def wait_idle(self) -> None:
+        """Wait until every queued command has finished."""
+        with self._state_lock:
+            last = self._pending[-1].index if self._pending else None
+        if last is not None:
+            self._wait_for(last, self._begin())
+
+    def _begin(self) -> int:
+        """The e-stop generation an operation starts in; anything it sends or waits for later
+        raises :class:`ArmStopped` once an e-stop has bumped it."""
+        return self._require().generation
+
+    def _queue_move(self, target: Pose, mode: MoveMode, gen: int) -> int:
+        start = self._queued_pose or self.pose()
+        duration = motion_time_s(start, target, mode, self._motion)
+        frame = p.ptp(PTP_MODE[mode], target.x, target.y, target.z, target.r)
+        index = self._enqueue(frame, duration, f"{mode.name} to {target}", gen)
+        self._queued_pose = target
+        return index
+
+    def _queue_gripper(self, state: GripperState, gen: int) -> int:
+        enable, grip = GRIPPER_BYTES[state]
+        return self._enqueue(p.gripper(enable, grip), 0.0, f"gripper {state.value}", gen)
+
+    def _queue_wait(self, seconds: float, gen: int) -> int:
+        ms = round(seconds * 1000)
+        return self._enqueue(p.wait_ms(ms), ms / 1000.0, f"WAIT {ms} ms", gen)
+
+    def _enqueue(self, frame: p.Frame, duration_s: float, what: str, gen: int) -> int:
+        link = self._require()
+        while True:
+            with self._state_lock:
+                outstanding = len(self._pending)
+            if outstanding < self.max_outstanding:
+                break
+            with self._state_lock:
+                oldest = self._pending[0].index
+            self._wait_for(oldest, gen)
+        if self._need_start:
+            link.request(p.queue_control(p.Cmd.QUEUE_START), generation=gen)
+            with self._state_lock:
+                self._need_start = False
+                self._stopped = False
+        for _attempt in range(3):
+            last = self._last_index
+            try:
+                reply = link.request(
+                    frame,
+                    generation=gen,
+                    accept=lambda f, last=last: _queued_index(f) > (last or -1),
+                )
+                index = p.unpack_u64(reply.params)
+            except NoReply:
+                found = self._recover_lost_ack(what, duration_s, gen)
+                if found is None:
+                    continue  # proven never enqueued: sending it again is safe
+                index = found
+            with self._state_lock:
+                self._last_index = index
+                self._pending.append(_Pending(index, duration_s, what))
+            return index
+        raise ArmError(f"the arm did not take {what}: acknowledgement lost three times")
+
+    def _recover_lost_ack(self, what: str, duration_s: float, gen: int) -> int | None:
+        """A queued command's ack was lost: it may or may not be in the queue. Never resend
+        blindly. Wait until everything acknowledged before it has finished, then watch the index
+        for as long as the command takes: it moves on to last + 1 only if it was enqueued."""
+        last = self._last_index
+        log.warning("ack of queued %s lost; checking whether it was enqueued", what)
+        if last is None:
+            raise ArmError(f"ack of queued {what} lost before any queued index was known")
+        if self._stopped:
+            raise ArmError(f"ack of queued {what} lost while the queue is paused by stop()")
+        self._wait_for(last, gen)
+        deadline = time.monotonic() + duration_s * 1.5 * self.time_scale + self.settle_s
+        current: int | None = None
+        while True:
+            try:
+                current = self._poll(gen)
+            except NoReply:
+                current = None
+            if current is not None and current >= last + 1:
+                log.info("queued %s was enqueued as %d and has run", what, last + 1)
+                return last + 1
+            if time.monotonic() >= deadline:
+                break
+            self._sleep(gen)
+        if current is None:
+            raise ArmError(f"ack of queued {what} lost and the arm stopped answering")
+        log.warning(
+            "queued %s was not enqueued (index stayed %d, pose %s); sending it again",
+            what,
+            current,
+            self.pose(),
+        )
+        return None
+
+    # --- waiting ---------------------------------------------------------------------
+
+    def _poll(self, gen: int) -> int:
+        """Read the current index and the alarms once; raise on alarms or an e-stop."""
+        link = self._require()
+        if gen != link.generation:
+            raise ArmStopped("motion aborted by an emergency stop")
+        current = p.unpack_u64(
+            link.request(p.get(p.Cmd.QUEUE_CURRENT_INDEX), generation=gen).params
+        )
+        alarms = p.unpack_alarms(link.request(p.get(p.Cmd.ALARMS), generation=gen).params)
+        if alarms:
+            self._abort_queue()
+            raise ArmAlarm(f"arm alarm: {p.describe_alarms(alarms)}", alarms)
+        with self._state_lock:
+            self._current = current
+            while self._pending and self._pending[0].index <= current:
+                self._pending.popleft()
+        return current
+
+    def _sleep(self, gen: int) -> None:
+        self._wakeup.wait(self.poll_interval_s)
+        if gen != self._require().generation:
+            raise ArmStopped("motion aborted by an emergency stop")
+
+    def _expected_s(self, index: int) -> float:
+        with self._state_lock:
+            return sum(item.duration_s for item in self._pending if item.index <= index)
+
+    def _wait_for(self, index: int, gen: int) -> None:
+        """Block until the firmware's current index >= ``index``, reading the alarms in the
+        same loop; time out after the expected motion time x 1.5 + 2 s."""
+        expected = self._expected_s(index) * self.time_scale
+        limit = expected * 1.5 + 2.0
+        deadline = time.monotonic() + limit
+        stalled_since: float | None = None
+        seen: int | None = None
+        while True:
+            try:
+                current = self._poll(gen)
+            except NoReply:
+                current = None  # the firmware can go quiet for a while (homing): keep trying
+            if current is not None and current >= index:
+                return
+            now = time.monotonic()
+            if self._stopped and current is not None:
+                # stop(): the running command finishes, nothing after it does
+                if current != seen:
+                    seen, stalled_since = current, now
+                quiet = now - (stalled_since or now)
+                if quiet > self._head_duration() * self.time_scale * 1.5 + self.settle_s:
+                    raise ArmStopped(f"stopped before queued command {index} ran")
+            if now >= deadline:
+                self._abort_queue()
+                raise ArmError(
+                    f"timed out after {limit:.1f} s waiting for queued command {index} "
+                    f"(current index {current}, expected about {expected:.1f} s); queue cleared"
+                )
+            self._sleep(gen)
+
+    def _head_duration(self) -> float:
+        with self._state_lock:
+            return self._pending[0].duration_s if self._pending else 0.0
+
+    def _abort_queue(self) -> None:
+        """Force-stop and clear after an alarm or a timeout, so nothing stale runs later."""
+        link = self._require()
+        try:
+            link.priority_request(p.queue_control(p.Cmd.QUEUE_FORCE_STOP))
+            link.priority_request(p.queue_control(p.Cmd.QUEUE_CLEAR))
+        except ArmError as exc:
+            log.error("could not stop and clear the queue: %s", exc)
+        self._reset_queue()
+
+    def _reset_queue(self) -> None:
+        with self._state_lock:
+            self._pending.clear()
+            self._need_start = True
+            self._queued_pose = None
+
+    # --- stopping --------------------------------------------------------------------
+
+    def stop(self) -> None:
+        """Pause after the current motion and drop the rest of the queue; waiters on dropped
+        commands get :class:`ArmStopped`. The next command restarts execution."""
+        link = self._require()
+        link.request(p.queue_control(p.Cmd.QUEUE_STOP))
+        link.request(p.queue_control(p.Cmd.QUEUE_CLEAR))
+        with self._state_lock:
+            self._stopped = True
+            self._need_start = True
+            self._queued_pose = None
+
+    def emergency_stop(self) -> None:
+        """Force-stop and clear, ahead of anything waiting, from any thread.
+
+        The two frames are written straight to the port under the write lock only (never behind
+        a transaction waiting for its reply); then, in the I/O slot, they are sent again with
+        their acks awaited, and the queue state is re-read.
+        """
+        called = time.monotonic()
+        link = self._require()
+        written = link.write_priority(FORCE_STOP_AND_CLEAR)  # bumps the generation
+        self._wakeup.set()
+        self.last_estop_write_s = written - called
+        log.warning(
+            "EMERGENCY STOP: force-stop written %.1f ms after the call",
+            self.last_estop_write_s * 1000,
+        )
+        try:
+            link.priority_request(p.queue_control(p.Cmd.QUEUE_FORCE_STOP))
+            link.priority_request(p.queue_control(p.Cmd.QUEUE_CLEAR))
+        finally:
+            self._wakeup.clear()
+            self._reset_queue()
+
+
+def _queued_index(frame: p.Frame) -> int:
+    try:
+        return p.unpack_u64(frame.params)
+    except p.ProtocolError:
+        return -1
