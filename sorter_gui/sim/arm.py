@@ -1,0 +1,270 @@
+"""``SimArm``: an :class:`Arm` that moves the shared world's tool with DOBOT-like timing.
+
+Motions follow a trapezoidal speed profile per straight segment (``speed_mm_s``,
+``acceleration_mm_s2``); a JUMP lifts by ``jump_height_mm`` above the higher end, travels, and
+descends; the tool rotation runs at ``rotation_speed_deg_s`` alongside. Every duration is
+multiplied by ``time_scale`` (0.01 runs a test 100x faster). The tool pose in the world is
+updated along the way, so the camera shows the arm moving. ``emergency_stop`` from any thread
+ends the current motion or wait at once (a ``threading.Event``, never a sleep).
+
+Closing the jaws picks the part under them only within ``position_tolerance_mm`` of its centre,
+within ``angle_tolerance_deg`` of across its axis (mod 180) and at table height; otherwise the
+part stays (nudged a little when the jaws touched it).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+
+from sorter_gui.hardware.arm import (
+    Arm,
+    ArmAlarm,
+    ArmError,
+    ArmLimits,
+    ArmStopped,
+    GripperState,
+    MoveMode,
+    Pose,
+    wrap_degrees,
+)
+from sorter_gui.sim.world import GraspResult, SimWorld
+
+log = logging.getLogger(__name__)
+
+_DEFAULT_LIMITS = ArmLimits()
+DEFAULT_HOME = Pose(200.0, -150.0, 30.0, 0.0)  # beside the camera's view, out of the picture
+
+
+def segment_time(distance: float, speed: float, acceleration: float) -> float:
+    """Duration of a straight segment with a trapezoidal (or triangular) speed profile."""
+    if distance <= 0:
+        return 0.0
+    if distance >= speed * speed / acceleration:
+        return distance / speed + speed / acceleration
+    return 2.0 * math.sqrt(distance / acceleration)
+
+
+class SimArm(Arm):
+    """The simulated DOBOT. Blocking calls from one thread; ``emergency_stop``, ``stop``,
+    ``pose`` and ``alarms`` from any thread."""
+
+    name = "sim-arm"
+
+    def __init__(
+        self,
+        world: SimWorld,
+        limits: ArmLimits = _DEFAULT_LIMITS,
+        speed_mm_s: float = 200.0,
+        time_scale: float = 1.0,
+        *,
+        acceleration_mm_s2: float = 200.0,
+        jump_height_mm: float = 20.0,
+        rotation_speed_deg_s: float = 200.0,
+        gripper_time_s: float = 0.15,
+        position_tolerance_mm: float = 3.0,
+        angle_tolerance_deg: float = 15.0,
+        z_tolerance_mm: float = 2.0,
+        home_pose: Pose = DEFAULT_HOME,
+        update_interval_s: float = 1 / 60,
+        on_pose: Callable[[Pose], None] | None = None,
+    ) -> None:
+        for label, value in (
+            ("speed_mm_s", speed_mm_s),
+            ("acceleration_mm_s2", acceleration_mm_s2),
+            ("time_scale", time_scale),
+            ("rotation_speed_deg_s", rotation_speed_deg_s),
+        ):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SimArm: {label} must be a positive number, got {value!r}")
+        limits.check(home_pose)
+        self.world = world
+        self.limits = limits
+        self.speed_mm_s = float(speed_mm_s)
+        self.acceleration_mm_s2 = float(acceleration_mm_s2)
+        self.time_scale = float(time_scale)
+        self.jump_height_mm = float(jump_height_mm)
+        self.rotation_speed_deg_s = float(rotation_speed_deg_s)
+        self.gripper_time_s = float(gripper_time_s)
+        self.position_tolerance_mm = float(position_tolerance_mm)
+        self.angle_tolerance_deg = float(angle_tolerance_deg)
+        self.z_tolerance_mm = float(z_tolerance_mm)
+        self.home_pose = home_pose
+        self.update_interval_s = float(update_interval_s)
+        self._on_pose = on_pose
+        self._connected = False
+        self._estop = threading.Event()
+        self._stop_after = threading.Event()
+        self._alarms: tuple[int, ...] = ()
+        self._lock = threading.Lock()
+        self.last_grasp: GraspResult | None = None
+        self.moves = 0
+
+    # --- connection -------------------------------------------------------------------
+    def connect(self) -> None:
+        self._connected = True
+        self.world.set_tool_pose(self.world.tool_pose)
+        log.info("simulated arm connected (time scale %g)", self.time_scale)
+
+    def close(self) -> None:
+        self._estop.set()
+        self._connected = False
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    def _ready(self) -> None:
+        if not self._connected:
+            raise ArmError("simulated arm is not connected (call connect() first)")
+        with self._lock:
+            alarms = self._alarms
+        if alarms:
+            raise ArmAlarm(f"arm has active alarms {alarms}; clear them first", alarms)
+
+    # --- motion -----------------------------------------------------------------------
+    def home(self) -> None:
+        self.move_to(self.home_pose, MoveMode.JUMP)
+
+    def move_to(self, target: Pose, mode: MoveMode = MoveMode.JUMP) -> None:
+        self.limits.check(target)  # before anything moves, even when not connected
+        self._ready()
+        start = self.world.tool_pose
+        waypoints = [target]
+        if mode == MoveMode.JUMP:
+            top = min(max(start.z, target.z) + self.jump_height_mm, self.limits.max_z_mm)
+            lifted = [Pose(start.x, start.y, top, start.r), Pose(target.x, target.y, top, target.r)]
+            for p in lifted:
+                self.limits.check(p)
+            waypoints = [*lifted, target]
+        self._estop.clear()
+        self._stop_after.clear()
+        self.moves += 1
+        current = start
+        for point in waypoints:
+            self._travel(current, point)
+            current = point
+        self._check_stop_after()
+
+    def _travel(self, a: Pose, b: Pose) -> None:
+        dist = a.distance_to(b)
+        turn = wrap_degrees(b.r - a.r)
+        duration = (
+            max(
+                segment_time(dist, self.speed_mm_s, self.acceleration_mm_s2),
+                abs(turn) / self.rotation_speed_deg_s,
+            )
+            * self.time_scale
+        )
+        t0 = time.monotonic()
+        while True:
+            elapsed = time.monotonic() - t0
+            f = 1.0 if duration <= 0 else min(elapsed / duration, 1.0)
+            pose = Pose(
+                a.x + (b.x - a.x) * f,
+                a.y + (b.y - a.y) * f,
+                a.z + (b.z - a.z) * f,
+                wrap_degrees(a.r + turn * f),
+            )
+            self._set_pose(pose if f < 1.0 else b)
+            if f >= 1.0:
+                return
+            if self._estop.wait(min(self.update_interval_s, duration - elapsed)):
+                raise ArmStopped(f"emergency stop: motion to {b} aborted at {self.world.tool_pose}")
+
+    def _set_pose(self, pose: Pose) -> None:
+        self.world.set_tool_pose(pose)
+        if self._on_pose is not None:
+            self._on_pose(pose)
+
+    def _wait(self, seconds: float, what: str) -> None:
+        if seconds > 0 and self._estop.wait(seconds * self.time_scale):
+            raise ArmStopped(f"emergency stop during {what}")
+
+    def _check_stop_after(self) -> None:
+        if self._stop_after.is_set():
+            self._stop_after.clear()
+            raise ArmStopped("stopped after the current motion")
+
+    def dwell(self, seconds: float) -> None:
+        if seconds < 0 or not math.isfinite(seconds):
+            raise ValueError(f"dwell: seconds must be >= 0, got {seconds!r}")
+        self._ready()
+        self._estop.clear()
+        self._wait(seconds, f"a {seconds:g} s wait")
+        self._check_stop_after()
+
+    def set_gripper(self, state: GripperState) -> None:
+        self._ready()
+        state = GripperState(state)
+        self._estop.clear()
+        if state == GripperState.CLOSED:
+            self._wait(self.gripper_time_s, "closing the gripper")
+            if self.world.gripper != GripperState.CLOSED:
+                self.last_grasp = self.world.close_gripper(
+                    self.position_tolerance_mm, self.angle_tolerance_deg, self.z_tolerance_mm
+                )
+                log.info("gripper closed: %s", self.last_grasp.reason)
+        elif state == GripperState.OPEN:
+            released = self.world.open_gripper()
+            if released is not None:
+                log.info("released %s onto %s", released[0].id, released[1])
+            self._wait(self.gripper_time_s, "opening the gripper")
+        else:
+            self.world.relax_gripper()
+        self._check_stop_after()
+
+    # --- state ------------------------------------------------------------------------
+    def pose(self) -> Pose:
+        return self.world.tool_pose
+
+    def alarms(self) -> tuple[int, ...]:
+        with self._lock:
+            return self._alarms
+
+    def clear_alarms(self) -> None:
+        with self._lock:
+            self._alarms = ()
+
+    def raise_alarm(self, code: int) -> None:
+        """Simulate a controller alarm (for tests and the GUI demo)."""
+        with self._lock:
+            self._alarms = (*self._alarms, int(code))
+
+    def stop(self) -> None:
+        self._stop_after.set()
+
+    def emergency_stop(self) -> None:
+        self._estop.set()
+        log.warning("simulated arm: emergency stop")
+
+    def set_speed(self, speed_mm_s: float, acceleration_mm_s2: float | None = None) -> None:
+        if not (math.isfinite(speed_mm_s) and speed_mm_s > 0):
+            raise ValueError(f"set_speed: speed_mm_s must be > 0, got {speed_mm_s!r}")
+        if acceleration_mm_s2 is not None and not (
+            math.isfinite(acceleration_mm_s2) and acceleration_mm_s2 > 0
+        ):
+            raise ValueError(
+                f"set_speed: acceleration_mm_s2 must be > 0, got {acceleration_mm_s2!r}"
+            )
+        self.speed_mm_s = float(speed_mm_s)
+        if acceleration_mm_s2 is not None:
+            self.acceleration_mm_s2 = float(acceleration_mm_s2)
+
+    def motion_time(self, a: Pose, b: Pose, mode: MoveMode = MoveMode.JUMP) -> float:
+        """Seconds (scaled) the move a → b takes, for deriving test timeouts."""
+        points = [a, b]
+        if mode == MoveMode.JUMP:
+            top = min(max(a.z, b.z) + self.jump_height_mm, self.limits.max_z_mm)
+            points = [a, Pose(a.x, a.y, top, a.r), Pose(b.x, b.y, top, b.r), b]
+        total = 0.0
+        for p, q in itertools.pairwise(points):
+            total += max(
+                segment_time(p.distance_to(q), self.speed_mm_s, self.acceleration_mm_s2),
+                abs(wrap_degrees(q.r - p.r)) / self.rotation_speed_deg_s,
+            )
+        return total * self.time_scale

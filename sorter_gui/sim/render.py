@@ -1,0 +1,265 @@
+"""The renderer shared by the simulated camera and the synthetic dataset.
+
+A part becomes a :class:`Sprite`: its canonical drawing (``looks.py``) warped into the image by
+an affine map from part-frame millimetres to pixels, with a soft shadow, stored premultiplied so
+that compositing is one multiply-add per pixel of the sprite. Backgrounds and lighting are built
+once per image (synthetic samples) or once per camera (live frames).
+
+Pixel conventions: affine maps and homographies use pixel-centre coordinates (pixel (i, j) is
+centred on (i, j), as OpenCV does); label boxes use COCO's (pixel i spans [i, i + 1)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sorter_gui.sim.looks import PartLook, draw_canonical
+
+BACKGROUNDS: tuple[str, ...] = ("mat", "wood", "paper", "foam")
+
+
+@dataclass(frozen=True)
+class Shadow:
+    """A soft drop shadow: offset (pixels), strength (0..1) and blur (sigma, pixels)."""
+
+    dx: float = 3.0
+    dy: float = 3.0
+    strength: float = 0.38
+    blur: float = 2.0
+
+
+@dataclass
+class Sprite:
+    """A part ready to paste: premultiplied colour and total coverage (part + shadow) in the
+    image rectangle starting at (x0, y0). ``part_alpha`` is the part's own coverage."""
+
+    x0: int
+    y0: int
+    colour: np.ndarray  # (h, w, 3) float32, premultiplied
+    alpha: np.ndarray  # (h, w) float32
+    part_alpha: np.ndarray  # (h, w) float32
+
+    def bbox_xyxy(self, threshold: float = 0.5) -> tuple[float, float, float, float] | None:
+        """The part's drawn extent in COCO pixel-edge coordinates (unclipped), or None."""
+        ys, xs = np.nonzero(self.part_alpha > threshold)
+        if len(xs) == 0:
+            return None
+        return (
+            float(self.x0 + xs.min()),
+            float(self.y0 + ys.min()),
+            float(self.x0 + xs.max() + 1),
+            float(self.y0 + ys.max() + 1),
+        )
+
+    def outline_points(self, threshold: float = 0.5) -> np.ndarray:
+        """Pixel centres (N, 2) of the part's coverage mask, in image coordinates."""
+        ys, xs = np.nonzero(self.part_alpha > threshold)
+        return np.column_stack([xs + self.x0, ys + self.y0]).astype(np.float64)
+
+
+def part_affine(center_px: tuple[float, float], axis_px_per_mm: np.ndarray) -> np.ndarray:
+    """2x3 map part-frame mm → image px from the centre and the 2x2 linear part."""
+    m = np.asarray(axis_px_per_mm, dtype=np.float64).reshape(2, 2)
+    return np.hstack([m, np.asarray(center_px, dtype=np.float64).reshape(2, 1)])
+
+
+def image_axis_matrix(image_angle_deg: float, px_per_mm: float) -> np.ndarray:
+    """Linear part of a part drawn at ``image_angle_deg`` (CCW on screen) and scale."""
+    a = math.radians(image_angle_deg)
+    c, s = math.cos(a), math.sin(a)
+    return px_per_mm * np.array([[c, s], [-s, c]])
+
+
+def make_sprite(
+    look: PartLook,
+    affine: np.ndarray,
+    shadow: Shadow | None = Shadow(),
+    supersample: float = 2.0,
+) -> Sprite:
+    """Warp ``look`` into the image through ``affine`` (2x3, part mm → image px)."""
+    a = np.asarray(affine, dtype=np.float64)
+    m, t = a[:, :2], a[:, 2]
+    scale = math.sqrt(abs(np.linalg.det(m)))
+    ss = supersample if scale * supersample >= 4.0 else 4.0 / max(scale, 1e-6)
+    ppm = scale * ss
+    colour, alpha, origin = draw_canonical(look, ppm)
+    if ss > 1.2:
+        sigma = 0.45 * ss
+        colour = cv2.GaussianBlur(colour, (0, 0), sigma)
+        alpha = cv2.GaussianBlur(alpha, (0, 0), sigma)
+    # canonical pixel centre c → mm: (c - o') / ppm with o' = origin - 0.5
+    o = np.asarray(origin) - 0.5
+    lin = m / ppm
+    off = t - lin @ o
+    h, w = alpha.shape
+    corners = np.array([[0, 0], [w, 0], [0, h], [w, h]], np.float64) - 0.5
+    img_c = corners @ lin.T + off
+    margin = 2
+    if shadow is not None:
+        margin += math.ceil(max(abs(shadow.dx), abs(shadow.dy)) + 3 * shadow.blur)
+    x0 = math.floor(img_c[:, 0].min()) - margin
+    y0 = math.floor(img_c[:, 1].min()) - margin
+    x1 = math.ceil(img_c[:, 0].max()) + margin + 1
+    y1 = math.ceil(img_c[:, 1].max()) + margin + 1
+    warp = np.hstack([lin, (off - np.array([x0, y0])).reshape(2, 1)])
+    src = np.dstack([colour, alpha])
+    out = cv2.warpAffine(
+        src, warp, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+    )
+    col = np.ascontiguousarray(out[..., :3])
+    pa = np.clip(out[..., 3], 0.0, 1.0)
+    total = pa
+    if shadow is not None and shadow.strength > 0:
+        shift = np.array([[1.0, 0.0, shadow.dx], [0.0, 1.0, shadow.dy]])
+        sh = cv2.warpAffine(pa, shift, (pa.shape[1], pa.shape[0]))
+        if shadow.blur > 0:
+            sh = cv2.GaussianBlur(sh, (0, 0), shadow.blur)
+        sh *= shadow.strength
+        total = pa + (1.0 - pa) * sh
+    return Sprite(x0, y0, col, total.astype(np.float32), pa)
+
+
+def composite(image: np.ndarray, sprite: Sprite, light: float = 1.0) -> None:
+    """Paste ``sprite`` onto the uint8 BGR ``image`` in place (clipped to the image)."""
+    hh, ww = image.shape[:2]
+    sh, sw = sprite.alpha.shape
+    x0, y0 = max(sprite.x0, 0), max(sprite.y0, 0)
+    x1, y1 = min(sprite.x0 + sw, ww), min(sprite.y0 + sh, hh)
+    if x1 <= x0 or y1 <= y0:
+        return
+    sx, sy = x0 - sprite.x0, y0 - sprite.y0
+    a = sprite.alpha[sy : sy + (y1 - y0), sx : sx + (x1 - x0), None]
+    c = sprite.colour[sy : sy + (y1 - y0), sx : sx + (x1 - x0)]
+    roi = image[y0:y1, x0:x1].astype(np.float32)
+    out = roi * (1.0 - a) + c * light
+    image[y0:y1, x0:x1] = np.clip(out, 0, 255).astype(np.uint8)
+
+
+# --- backgrounds and light ------------------------------------------------------------
+
+
+def _low_freq(rng: np.random.Generator, w: int, h: int, cell: int) -> np.ndarray:
+    small = rng.random((h // cell + 3, w // cell + 3)).astype(np.float32)
+    big = cv2.resize(small, ((w // cell + 3) * cell, (h // cell + 3) * cell), cv2.INTER_CUBIC)
+    return big[cell : cell + h, cell : cell + w]
+
+
+def make_background(
+    kind: str, width: int, height: int, rng: np.random.Generator, px_per_mm: float = 6.9
+) -> np.ndarray:
+    """A table surface: ``mat`` (cutting mat with grid), ``wood``, ``paper`` or ``foam``."""
+    if kind not in BACKGROUNDS:
+        raise ValueError(f"unknown background {kind!r}; expected one of {', '.join(BACKGROUNDS)}")
+    w, h = int(width), int(height)
+    if kind == "mat":
+        bases = [(70, 112, 52), (96, 84, 60), (60, 60, 62), (120, 100, 70)]
+        base = np.array(bases[int(rng.integers(len(bases)))], np.float32)
+        img = np.empty((h, w, 3), np.float32)
+        img[:] = base * rng.uniform(0.85, 1.15)
+        img *= (0.94 + 0.12 * _low_freq(rng, w, h, 48))[..., None]
+        pitch = 10.0 * px_per_mm * rng.uniform(0.95, 1.05)
+        off = rng.uniform(0, pitch, 2)
+        line = np.array([min(255.0, v * 1.45 + 25) for v in base], np.float32)
+        thick = max(1, round(px_per_mm * 0.18))
+        for x in np.arange(off[0], w, pitch):
+            img[:, int(x) : int(x) + thick] = line
+        for y in np.arange(off[1], h, pitch):
+            img[int(y) : int(y) + thick, :] = line
+    elif kind == "wood":
+        base = np.array([60, 110, 165], np.float32) * rng.uniform(0.7, 1.2)
+        warp = _low_freq(rng, w, h, 64) * 40.0
+        coord = (
+            np.arange(h, dtype=np.float32)[:, None] + warp
+            if rng.random() < 0.5
+            else np.arange(w, dtype=np.float32)[None, :] + warp
+        )
+        freq = rng.uniform(0.08, 0.2)
+        grain = 0.5 + 0.5 * np.sin(coord * freq + 3.0 * _low_freq(rng, w, h, 16))
+        img = base[None, None, :] * (0.78 + 0.3 * grain[..., None])
+    elif kind == "paper":
+        base = np.array([228, 232, 236], np.float32) * rng.uniform(0.88, 1.0)
+        img = np.empty((h, w, 3), np.float32)
+        img[:] = base
+        img *= (0.96 + 0.05 * _low_freq(rng, w, h, 40))[..., None]
+        img += rng.normal(0, 3.0, (h, w, 1)).astype(np.float32)
+    else:  # foam: dark antistatic foam, fine speckle
+        base = np.array([45, 45, 48], np.float32) * rng.uniform(0.8, 1.4)
+        img = np.empty((h, w, 3), np.float32)
+        img[:] = base
+        img += rng.normal(0, 4.0, (h, w, 1)).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """A smooth illumination field: a linear gradient plus a vignette, about 1 at the centre."""
+
+    gradient: tuple[float, float] = (0.08, -0.05)  # change across the full width / height
+    vignette: float = 0.12
+    level: float = 1.0
+
+    @staticmethod
+    def random(rng: np.random.Generator) -> Lighting:
+        return Lighting(
+            (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))),
+            float(rng.uniform(0.0, 0.25)),
+            float(rng.uniform(0.8, 1.15)),
+        )
+
+    def at(self, u: float, v: float, width: int, height: int) -> float:
+        x = (u - width / 2) / width
+        y = (v - height / 2) / height
+        return self.level * (
+            1 + self.gradient[0] * x + self.gradient[1] * y - self.vignette * 2 * (x * x + y * y)
+        )
+
+    def field(self, width: int, height: int) -> np.ndarray:
+        x = (np.arange(width, dtype=np.float32) - width / 2) / width
+        y = (np.arange(height, dtype=np.float32) - height / 2) / height
+        f = (
+            1
+            + self.gradient[0] * x[None, :]
+            + self.gradient[1] * y[:, None]
+            - self.vignette * 2 * (x[None, :] ** 2 + y[:, None] ** 2)
+        )
+        return (self.level * f).astype(np.float32)
+
+
+def apply_lighting(image: np.ndarray, lighting: Lighting) -> np.ndarray:
+    f = lighting.field(image.shape[1], image.shape[0])
+    return np.clip(image.astype(np.float32) * f[..., None], 0, 255).astype(np.uint8)
+
+
+def add_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    if sigma <= 0:
+        return image
+    noise = rng.normal(0.0, sigma, image.shape).astype(np.float32)
+    return np.clip(image.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+
+
+class NoiseBank:
+    """A few precomputed sensor-noise fields, cycled per frame (live frames stay cheap)."""
+
+    def __init__(self, width: int, height: int, sigma: float, seed: int = 0, count: int = 4):
+        rng = np.random.default_rng(seed)
+        self.sigma = sigma
+        self._pos: list[np.ndarray] = []
+        self._neg: list[np.ndarray] = []
+        if sigma <= 0:
+            return
+        for _ in range(count):
+            n = np.round(rng.normal(0.0, sigma, (height, width, 3)))
+            self._pos.append(np.clip(n, 0, 255).astype(np.uint8))
+            self._neg.append(np.clip(-n, 0, 255).astype(np.uint8))
+
+    def apply(self, image: np.ndarray, index: int) -> np.ndarray:
+        if not self._pos:
+            return image
+        k = index % len(self._pos)
+        cv2.add(image, self._pos[k], dst=image)
+        cv2.subtract(image, self._neg[k], dst=image)
+        return image

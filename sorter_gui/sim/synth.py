@@ -1,0 +1,240 @@
+"""Synthetic labelled images of loose components for the dataset generator.
+
+``synth_sample(seed, width, height, **options)`` draws a random table (background, lighting,
+parts in the four direction classes with a few degrees of jitter, some touching or partly
+overlapping) with the same renderer the simulated camera uses, and returns the image with exact
+labels. A label's box is the axis-aligned extent of the part's own drawn pixels (body and leads,
+not its shadow) in COCO pixel-edge coordinates, clipped to the image; a part lying partly under
+another keeps its full box (overlaps are capped so every part stays mostly visible).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from sorter_gui.sim.geometry import CameraMount
+from sorter_gui.sim.looks import LENGTH_RANGE_MM, WIDTH_RANGE_MM, PartLook, random_look
+from sorter_gui.sim.render import (
+    BACKGROUNDS,
+    Lighting,
+    Shadow,
+    Sprite,
+    add_noise,
+    composite,
+    image_axis_matrix,
+    make_background,
+    make_sprite,
+    part_affine,
+)
+from sorter_gui.vision.detection import CATEGORIES, DIRECTION_DEGREES, direction_of_angle
+
+
+@dataclass(frozen=True)
+class PartAnnotation:
+    """One labelled part: ``category`` indexes CATEGORIES, ``bbox_xywh`` in pixels (COCO),
+    ``direction`` 0..3 and ``angle_deg`` the long axis's image angle in [0, 180), CCW on screen."""
+
+    category: int
+    bbox_xywh: tuple[float, float, float, float]
+    direction: int
+    angle_deg: float
+
+
+@dataclass(frozen=True)
+class SynthOptions:
+    """Knobs of :func:`synth_sample` (all have defaults; pass them as keyword options)."""
+
+    parts: int | tuple[int, int] = (4, 14)
+    background: str | None = None  # one of BACKGROUNDS; None picks at random
+    px_per_mm: float | tuple[float, float] | None = None  # None: 5.5..7.2 at 1280 px wide
+    angle_jitter_deg: float = 4.0
+    max_overlap: float = 0.2  # largest fraction of a part another may cover
+    touching: float = 0.3  # probability that a part is put right next to an earlier one
+    shadows: bool = True
+    lighting: bool = True
+    blur: float = 1.0  # largest Gaussian blur sigma (px); 0 = sharp
+    noise: float = 5.0  # largest sensor noise sigma (grey levels); 0 = none
+    distortion: float = 0.0  # radial k1 of the lens (0 = ideal)
+    categories: tuple[int, ...] = (0, 1, 2)
+
+
+def _options(raw: dict[str, Any]) -> SynthOptions:
+    known = SynthOptions.__dataclass_fields__
+    unknown = sorted(set(raw) - set(known))
+    if unknown:
+        raise TypeError(
+            f"synth_sample: unknown option(s) {', '.join(unknown)}; expected {', '.join(known)}"
+        )
+    opts = SynthOptions(**raw)
+    if opts.background is not None and opts.background not in BACKGROUNDS:
+        raise ValueError(
+            f"synth_sample: background {opts.background!r}; expected one of {BACKGROUNDS}"
+        )
+    bad = [c for c in opts.categories if c not in range(len(CATEGORIES))]
+    if bad or not opts.categories:
+        raise ValueError(f"synth_sample: categories must be indices 0..2, got {opts.categories}")
+    if not 0 <= opts.max_overlap < 1:
+        raise ValueError(f"synth_sample: max_overlap must be in [0, 1), got {opts.max_overlap}")
+    return opts
+
+
+def _rect_polygon(cx: float, cy: float, angle_deg: float, length: float, width: float):
+    a = math.radians(angle_deg)
+    ax = np.array([math.cos(a), -math.sin(a)])
+    ay = np.array([math.sin(a), math.cos(a)])
+    c = np.array([cx, cy])
+    hl, hw = length / 2, width / 2
+    return np.array(
+        [c + sx * hl * ax + sy * hw * ay for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    )
+
+
+def _overlap_fraction(occupied: np.ndarray, poly: np.ndarray) -> tuple[float, np.ndarray]:
+    mask = np.zeros_like(occupied)
+    cv2.fillConvexPoly(mask, np.round(poly * 4).astype(np.int32), 1, cv2.LINE_8, shift=2)
+    area = int(mask.sum())
+    if area == 0:
+        return 1.0, mask
+    return float((mask & occupied).sum()) / area, mask
+
+
+def synth_sample(
+    seed: int, width: int = 1280, height: int = 1024, **options: Any
+) -> tuple[np.ndarray, list[PartAnnotation]]:
+    """A synthetic (H, W, 3) BGR uint8 image and its labels; the same seed gives the same pair.
+
+    Options are the fields of :class:`SynthOptions`.
+    """
+    if int(width) < 64 or int(height) < 64:
+        raise ValueError(f"synth_sample: image must be at least 64x64, got {width}x{height}")
+    opts = _options(options)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
+    w, h = int(width), int(height)
+    res = w / 1280.0
+    if opts.px_per_mm is None:
+        scale = float(rng.uniform(5.5, 7.2)) * res
+    elif isinstance(opts.px_per_mm, tuple):
+        scale = float(rng.uniform(*opts.px_per_mm))
+    else:
+        scale = float(opts.px_per_mm)
+    n = (
+        opts.parts
+        if isinstance(opts.parts, int)
+        else int(rng.integers(opts.parts[0], opts.parts[1] + 1))
+    )
+    kind = opts.background or BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
+    lighting = Lighting.random(rng) if opts.lighting else Lighting((0.0, 0.0), 0.0, 1.0)
+    image = make_background(kind, w, h, rng, px_per_mm=scale)
+    if opts.lighting:
+        f = lighting.field(w, h)
+        image = np.clip(image.astype(np.float32) * f[..., None], 0, 255).astype(np.uint8)
+    light_dir = rng.uniform(0, 2 * math.pi)
+    shadow = None
+    if opts.shadows:
+        d = scale * rng.uniform(0.25, 0.6)
+        shadow = Shadow(
+            d * math.cos(light_dir),
+            d * math.sin(light_dir),
+            float(rng.uniform(0.25, 0.5)),
+            float(scale * rng.uniform(0.2, 0.45)),
+        )
+
+    occupied = np.zeros((h, w), np.uint8)
+    placed: list[tuple[float, float, float, PartLook]] = []
+    sprites: list[tuple[Sprite, int, float, float, float]] = []
+    for _ in range(n):
+        category = int(opts.categories[int(rng.integers(len(opts.categories)))])
+        direction = int(rng.integers(4))
+        angle = (DIRECTION_DEGREES[direction] + rng.uniform(-1, 1) * opts.angle_jitter_deg) % 180.0
+        look = random_look(category, rng)
+        length_px, width_px = look.length_mm * scale, look.width_mm * scale
+        margin = length_px / 2 + 2
+        if w <= 2 * margin or h <= 2 * margin:
+            continue
+        for _attempt in range(25):
+            if placed and rng.random() < opts.touching:
+                pcx, pcy, pang, plook = placed[int(rng.integers(len(placed)))]
+                gap = (plook.width_mm + look.width_mm) / 2 * scale * rng.uniform(0.95, 1.15)
+                a = math.radians(pang + 90.0)
+                side = 1 if rng.random() < 0.5 else -1
+                along = rng.uniform(-0.3, 0.3) * plook.length_mm * scale
+                cx = pcx + side * gap * math.cos(a) + along * math.cos(math.radians(pang))
+                cy = pcy - side * gap * math.sin(a) - along * math.sin(math.radians(pang))
+            else:
+                cx = float(rng.uniform(margin, w - margin))
+                cy = float(rng.uniform(margin, h - margin))
+            if not (margin <= cx <= w - margin and margin <= cy <= h - margin):
+                continue
+            frac, mask = _overlap_fraction(
+                occupied, _rect_polygon(cx, cy, angle, length_px, width_px)
+            )
+            if frac <= opts.max_overlap:
+                occupied |= mask
+                placed.append((cx, cy, angle, look))
+                break
+        else:
+            continue
+        affine = part_affine((cx, cy), image_axis_matrix(angle, scale))
+        sprite = make_sprite(look, affine, shadow)
+        composite(image, sprite, lighting.at(cx, cy, w, h))
+        sprites.append((sprite, category, angle, cx, cy))
+
+    if opts.blur > 0:
+        sigma = float(rng.uniform(0, opts.blur))
+        if sigma > 0.15:
+            image = cv2.GaussianBlur(image, (0, 0), sigma)
+    if opts.noise > 0:
+        image = add_noise(image, float(rng.uniform(0.3, 1.0)) * opts.noise, rng)
+    geometry = None
+    if opts.distortion:
+        geometry = CameraMount(k1=float(opts.distortion)).geometry(w, h)
+        image = geometry.apply_distortion(image)
+
+    labels: list[PartAnnotation] = []
+    for sprite, category, angle, _cx, _cy in sprites:
+        if geometry is None:
+            box = sprite.bbox_xyxy()
+        else:
+            pts = geometry.distort(sprite.outline_points())
+            box = (
+                (
+                    float(pts[:, 0].min() - 0.5),
+                    float(pts[:, 1].min() - 0.5),
+                    float(pts[:, 0].max() + 0.5),
+                    float(pts[:, 1].max() + 0.5),
+                )
+                if len(pts)
+                else None
+            )
+        if box is None:
+            continue
+        x0, y0 = max(box[0], 0.0), max(box[1], 0.0)
+        x1, y1 = min(box[2], float(w)), min(box[3], float(h))
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            continue
+        labels.append(
+            PartAnnotation(category, (x0, y0, x1 - x0, y1 - y0), direction_of_angle(angle), angle)
+        )
+    return image, labels
+
+
+def part_size_ranges_px(width: int = 1280) -> dict[str, tuple[float, float]]:
+    """Length range (px) of each category at the default scale range, for documentation/tests."""
+    res = width / 1280.0
+    return {
+        CATEGORIES[c]: (lo * 5.5 * res, hi * 7.2 * res) for c, (lo, hi) in LENGTH_RANGE_MM.items()
+    }
+
+
+__all__ = [
+    "WIDTH_RANGE_MM",
+    "PartAnnotation",
+    "SynthOptions",
+    "part_size_ranges_px",
+    "synth_sample",
+]

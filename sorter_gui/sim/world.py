@@ -1,0 +1,472 @@
+"""The simulated cell's one shared table, in arm coordinates (mm, degrees).
+
+``SimWorld`` holds the parts on the table, the three bins, the arm's tool (pose, gripper, the
+part it holds) and the camera mounting. It is thread-safe: the arm thread changes it, the camera
+thread renders :meth:`SimWorld.snapshot` copies of it. Every change bumps ``version`` so a
+renderer can keep what did not change.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+
+import numpy as np
+
+from sorter_gui.calibration.mapping import PlanarMapping
+from sorter_gui.hardware.arm import ArmLimits, GripperState, Pose, grasp_angle_error
+from sorter_gui.sim.geometry import CameraMount
+from sorter_gui.sim.looks import LENGTH_RANGE_MM, WIDTH_RANGE_MM, PartLook, random_look
+from sorter_gui.vision.detection import CATEGORIES, DIRECTION_DEGREES
+
+log = logging.getLogger(__name__)
+
+DEFAULT_TABLE_Z_MM = -50.0
+# one bin per category, beside the camera's view and inside the DOBOT's reach (x, y, z mm)
+DEFAULT_BINS: dict[str, tuple[float, float, float]] = {
+    "stabilivolt": (150.0, 160.0, -20.0),
+    "drcode": (225.0, 165.0, -20.0),
+    "inductance": (190.0, -165.0, -20.0),
+}
+DEFAULT_BIN_RADIUS_MM = 25.0
+
+
+@dataclass(frozen=True)
+class SimPart:
+    """A part on the table. ``angle_deg`` is its long axis in the table frame (CCW from +x seen
+    from above, in [0, 180)); ``length_mm`` includes the leads; ``style_seed`` fixes its look."""
+
+    id: str
+    category: int
+    x_mm: float
+    y_mm: float
+    angle_deg: float
+    length_mm: float
+    width_mm: float
+    height_mm: float
+    style_seed: int = 0
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return (self.x_mm, self.y_mm)
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """(length, width) in mm."""
+        return (self.length_mm, self.width_mm)
+
+    @property
+    def category_name(self) -> str:
+        return CATEGORIES[self.category]
+
+    @cached_property
+    def look(self) -> PartLook:
+        return random_look(
+            self.category, np.random.default_rng(self.style_seed), self.length_mm, self.width_mm
+        )
+
+    def moved(self, x_mm: float, y_mm: float, angle_deg: float | None = None) -> SimPart:
+        angle = self.angle_deg if angle_deg is None else angle_deg % 180.0
+        return replace(self, x_mm=float(x_mm), y_mm=float(y_mm), angle_deg=float(angle))
+
+
+@dataclass(frozen=True)
+class SimScene:
+    """A seeded table: the parts it starts with."""
+
+    seed: int
+    parts: tuple[SimPart, ...]
+
+
+def _rect_corners(part: SimPart, grow: float) -> np.ndarray:
+    a = math.radians(part.angle_deg)
+    ax = np.array([math.cos(a), math.sin(a)])
+    ay = np.array([-math.sin(a), math.cos(a)])
+    hl, hw = part.length_mm / 2 + grow, part.width_mm / 2 + grow
+    c = np.array(part.center)
+    return np.array(
+        [c + sx * hl * ax + sy * hw * ay for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    )
+
+
+def rectangles_overlap(a: SimPart, b: SimPart, gap_mm: float = 0.0) -> bool:
+    """Whether the two parts' footprints, each grown by ``gap_mm / 2``, intersect (SAT test)."""
+    pa, pb = _rect_corners(a, gap_mm / 2), _rect_corners(b, gap_mm / 2)
+    for poly in (pa, pb):
+        for i in range(2):
+            edge = poly[i + 1] - poly[i]
+            axis = np.array([-edge[1], edge[0]])
+            qa, qb = pa @ axis, pb @ axis
+            if qa.max() < qb.min() or qb.max() < qa.min():
+                return False
+    return True
+
+
+def make_scene(
+    seed: int,
+    parts: int,
+    *,
+    mount: CameraMount | None = None,
+    margin_mm: float = 10.0,
+    min_gap_mm: float = 4.0,
+    angle_jitter_deg: float = 4.0,
+    categories: Iterable[int] = (0, 1, 2),
+    limits: ArmLimits | None = None,
+) -> SimScene:
+    """A seeded table of ``parts`` non-overlapping parts inside the camera's view.
+
+    Parts lie in the four image direction classes (0/45/90/135 degrees on screen) with up to
+    ``angle_jitter_deg`` of jitter, at least ``min_gap_mm`` apart, all within the arm's reach, so
+    every part can be picked. The same arguments always give the same scene.
+    """
+    if parts < 0:
+        raise ValueError(f"make_scene: parts must be >= 0, got {parts}")
+    mount = mount or CameraMount()
+    limits = limits or ArmLimits()
+    cats = tuple(int(c) for c in categories)
+    if not cats or any(c not in range(len(CATEGORIES)) for c in cats):
+        raise ValueError(f"make_scene: categories must be indices 0..2, got {cats}")
+    geometry = mount.geometry()
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7AB1E]))
+    hu = mount.view_mm[0] / 2 - margin_mm
+    hv = mount.view_mm[1] / 2 - margin_mm
+    placed: list[SimPart] = []
+    for index in range(parts):
+        category = cats[int(rng.integers(len(cats)))]
+        length = float(rng.uniform(*LENGTH_RANGE_MM[category]))
+        width = float(rng.uniform(*WIDTH_RANGE_MM[category]))
+        image_angle = (
+            DIRECTION_DEGREES[int(rng.integers(4))] + rng.uniform(-1, 1) * angle_jitter_deg
+        )
+        style = int(rng.integers(2**31))
+        for _attempt in range(400):
+            eu = rng.uniform(-hu + length / 2, hu - length / 2)
+            ev = rng.uniform(-hv + length / 2, hv - length / 2)
+            x, y = mount.table_from_camera_axes([eu, ev])[0]
+            u, v = geometry.table_to_ideal_pixel([x, y])[0]
+            angle = _table_angle(geometry.pixel_to_table_h, u, v, image_angle)
+            candidate = SimPart(
+                f"p{index:03d}", category, float(x), float(y), angle, length, width, width, style
+            )
+            if limits.violation(Pose(x, y, DEFAULT_TABLE_Z_MM)) is not None:
+                continue
+            if not any(rectangles_overlap(candidate, other, min_gap_mm) for other in placed):
+                placed.append(candidate)
+                break
+        else:
+            raise ValueError(
+                f"make_scene: could not place {parts} parts at least {min_gap_mm} mm apart in "
+                f"the camera's view (placed {len(placed)}); ask for fewer parts"
+            )
+    return SimScene(int(seed), tuple(placed))
+
+
+def _table_angle(pixel_to_table_h: np.ndarray, u: float, v: float, image_angle: float) -> float:
+    return PlanarMapping(pixel_to_table_h).table_angle(u, v, image_angle)
+
+
+@dataclass(frozen=True)
+class GraspResult:
+    """What closing the jaws did: the part now held, or why nothing was picked."""
+
+    part: SimPart | None
+    reason: str
+    nudged: SimPart | None = None
+
+
+@dataclass(frozen=True)
+class WorldSnapshot:
+    """A consistent copy of the world for rendering."""
+
+    version: int
+    parts: tuple[SimPart, ...]
+    tool: Pose
+    gripper: GripperState
+    held: SimPart | None
+    tool_marker_visible: bool
+    bins: Mapping[str, tuple[float, float, float]]
+    bin_radius_mm: float
+
+
+@dataclass
+class _Stats:
+    grasps: int = 0
+    misses: int = 0
+    table_drops: int = 0
+    events: list[str] = field(default_factory=list)
+
+
+class SimWorld:
+    """The shared simulated table (thread-safe)."""
+
+    def __init__(
+        self,
+        scene: SimScene | None = None,
+        *,
+        mount: CameraMount | None = None,
+        table_z_mm: float = DEFAULT_TABLE_Z_MM,
+        bins: Mapping[str, tuple[float, float, float]] | None = None,
+        bin_radius_mm: float = DEFAULT_BIN_RADIUS_MM,
+        gripper_offset_deg: float = 0.0,
+        seed: int = 0,
+        limits: ArmLimits | None = None,
+    ) -> None:
+        self.mount = mount or CameraMount()
+        self.table_z_mm = float(table_z_mm)
+        self.bin_radius_mm = float(bin_radius_mm)
+        self.gripper_offset_deg = float(gripper_offset_deg)
+        bins = dict(DEFAULT_BINS if bins is None else bins)
+        lim = limits or ArmLimits()
+        for name, (bx, by, bz) in bins.items():
+            problem = lim.violation(Pose(bx, by, bz))
+            if problem is not None:
+                raise ValueError(
+                    f"SimWorld: bin {name!r} at ({bx}, {by}, {bz}) unreachable: {problem}"
+                )
+        self._bins = bins
+        self._lock = threading.RLock()
+        self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xB0B]))
+        self._parts: dict[str, SimPart] = {}
+        self._bin_contents: dict[str, list[SimPart]] = {name: [] for name in bins}
+        self._tool = Pose(200.0, -150.0, 30.0, 0.0)
+        self._gripper = GripperState.OFF
+        self._held: SimPart | None = None
+        self._held_r = 0.0
+        self._marker = False
+        self._version = 0
+        self._stats = _Stats()
+        self.scene = scene
+        if scene is not None:
+            self.load_scene(scene)
+
+    # --- scene ------------------------------------------------------------------------
+    def load_scene(self, scene: SimScene) -> None:
+        """Put ``scene``'s parts on an empty table and empty the bins."""
+        with self._lock:
+            self.scene = scene
+            self._parts = {p.id: p for p in scene.parts}
+            self._bin_contents = {name: [] for name in self._bins}
+            self._held = None
+            self._stats = _Stats()
+            self._bump()
+
+    def reset(self, seed: int, parts: int, **scene_options: object) -> SimScene:
+        scene = make_scene(seed, parts, mount=self.mount, **scene_options)  # type: ignore[arg-type]
+        self.load_scene(scene)
+        return scene
+
+    def add_part(self, part: SimPart) -> None:
+        with self._lock:
+            if part.id in self._parts:
+                raise ValueError(f"SimWorld: a part with id {part.id!r} is already on the table")
+            self._parts[part.id] = part
+            self._bump()
+
+    def remove_part(self, part_id: str) -> SimPart:
+        with self._lock:
+            try:
+                part = self._parts.pop(part_id)
+            except KeyError:
+                raise KeyError(f"SimWorld: no part {part_id!r} on the table") from None
+            self._bump()
+            return part
+
+    def _bump(self) -> None:
+        self._version += 1
+
+    # --- read access ------------------------------------------------------------------
+    @property
+    def version(self) -> int:
+        with self._lock:
+            return self._version
+
+    @property
+    def parts(self) -> tuple[SimPart, ...]:
+        with self._lock:
+            return tuple(self._parts.values())
+
+    def part(self, part_id: str) -> SimPart:
+        with self._lock:
+            return self._parts[part_id]
+
+    @property
+    def bins(self) -> dict[str, tuple[float, float, float]]:
+        """{category name: (x, y, z) mm} of the drop point above each bin."""
+        return dict(self._bins)
+
+    def bin_for_category(self, category: int | str) -> tuple[float, float, float]:
+        name = category if isinstance(category, str) else CATEGORIES[category]
+        return self._bins[name]
+
+    @property
+    def bin_counts(self) -> dict[str, int]:
+        with self._lock:
+            return {name: len(items) for name, items in self._bin_contents.items()}
+
+    @property
+    def bin_contents(self) -> dict[str, tuple[SimPart, ...]]:
+        with self._lock:
+            return {name: tuple(items) for name, items in self._bin_contents.items()}
+
+    @property
+    def misses(self) -> int:
+        with self._lock:
+            return self._stats.misses
+
+    @property
+    def events(self) -> tuple[str, ...]:
+        """Human-readable log of grasps, misses and drops (oldest first)."""
+        with self._lock:
+            return tuple(self._stats.events)
+
+    @property
+    def held(self) -> SimPart | None:
+        with self._lock:
+            return self._held
+
+    @property
+    def tool_pose(self) -> Pose:
+        with self._lock:
+            return self._tool
+
+    @property
+    def gripper(self) -> GripperState:
+        with self._lock:
+            return self._gripper
+
+    @property
+    def tool_marker_visible(self) -> bool:
+        with self._lock:
+            return self._marker
+
+    @tool_marker_visible.setter
+    def tool_marker_visible(self, visible: bool) -> None:
+        with self._lock:
+            if self._marker != bool(visible):
+                self._marker = bool(visible)
+                self._bump()
+
+    def snapshot(self) -> WorldSnapshot:
+        with self._lock:
+            return WorldSnapshot(
+                self._version,
+                tuple(self._parts.values()),
+                self._tool,
+                self._gripper,
+                self._held_at_tool(),
+                self._marker,
+                dict(self._bins),
+                self.bin_radius_mm,
+            )
+
+    def _held_at_tool(self) -> SimPart | None:
+        if self._held is None:
+            return None
+        turn = self._tool.r - self._held_r
+        return self._held.moved(self._tool.x, self._tool.y, self._held.angle_deg + turn)
+
+    # --- the arm's side ---------------------------------------------------------------
+    def set_tool_pose(self, pose: Pose) -> None:
+        with self._lock:
+            if pose != self._tool:
+                self._tool = pose
+                self._bump()
+
+    def close_gripper(
+        self, position_tolerance_mm: float, angle_tolerance_deg: float, z_tolerance_mm: float = 2.0
+    ) -> GraspResult:
+        """The jaws close at the tool pose: pick the part under them if it is held right."""
+        with self._lock:
+            self._gripper = GripperState.CLOSED
+            self._bump()
+            if self._held is not None:
+                return GraspResult(self._held, "already holding a part")
+            tool = self._tool
+            if not self._parts:
+                return self._miss("no part on the table")
+            nearest = min(
+                self._parts.values(), key=lambda p: math.hypot(p.x_mm - tool.x, p.y_mm - tool.y)
+            )
+            dist = math.hypot(nearest.x_mm - tool.x, nearest.y_mm - tool.y)
+            reach = nearest.length_mm / 2 + 4.0  # the open jaws can touch it
+            top = self.table_z_mm + nearest.height_mm + z_tolerance_mm
+            if tool.z > top:
+                return self._miss(
+                    f"jaws closed at z {tool.z:.1f} mm, above the parts (max {top:.1f})"
+                )
+            if dist > reach:
+                return self._miss(f"nothing under the jaws (nearest part {dist:.1f} mm away)")
+            err = grasp_angle_error(tool.r, nearest.angle_deg, self.gripper_offset_deg)
+            if dist <= position_tolerance_mm and err <= angle_tolerance_deg:
+                del self._parts[nearest.id]
+                self._held = nearest
+                self._held_r = tool.r
+                self._stats.grasps += 1
+                self._stats.events.append(f"picked {nearest.id} ({nearest.category_name})")
+                log.debug("picked %s at %.1f mm / %.1f deg off", nearest.id, dist, err)
+                self._bump()
+                return GraspResult(nearest, "picked")
+            why = (
+                f"{nearest.id} missed: {dist:.1f} mm from its centre (tolerance "
+                f"{position_tolerance_mm:g}), gripper {err:.1f} deg off its axis (tolerance "
+                f"{angle_tolerance_deg:g})"
+            )
+            nudged = self._nudge(nearest)
+            return self._miss(why, nudged)
+
+    def _miss(self, why: str, nudged: SimPart | None = None) -> GraspResult:
+        self._stats.misses += 1
+        self._stats.events.append(why)
+        log.debug("grasp miss: %s", why)
+        return GraspResult(None, why, nudged)
+
+    def _nudge(self, part: SimPart) -> SimPart:
+        """Closing jaws push a part they did not grip: a small shift and turn."""
+        step = self._rng.uniform(0.5, 2.0)
+        direction = self._rng.uniform(0, 2 * math.pi)
+        turn = self._rng.uniform(-8.0, 8.0)
+        moved = part.moved(
+            part.x_mm + step * math.cos(direction),
+            part.y_mm + step * math.sin(direction),
+            part.angle_deg + turn,
+        )
+        self._parts[part.id] = moved
+        self._bump()
+        return moved
+
+    def open_gripper(self) -> tuple[SimPart, str] | None:
+        """The jaws open: a held part falls into the bin under the tool, or onto the table.
+        Returns (part, bin name or "table"), or None when nothing was held."""
+        with self._lock:
+            self._gripper = GripperState.OPEN
+            self._bump()
+            return self._release()
+
+    def relax_gripper(self) -> tuple[SimPart, str] | None:
+        with self._lock:
+            self._gripper = GripperState.OFF
+            self._bump()
+            return self._release()
+
+    def _release(self) -> tuple[SimPart, str] | None:
+        if self._held is None:
+            return None
+        part = self._held_at_tool()
+        assert part is not None
+        self._held = None
+        tool = self._tool
+        for name, (bx, by, _bz) in self._bins.items():
+            if math.hypot(tool.x - bx, tool.y - by) <= self.bin_radius_mm:
+                self._bin_contents[name].append(part)
+                self._stats.events.append(f"dropped {part.id} ({part.category_name}) into {name}")
+                self._bump()
+                return part, name
+        self._parts[part.id] = part
+        self._stats.table_drops += 1
+        self._stats.events.append(f"dropped {part.id} on the table at ({tool.x:.1f}, {tool.y:.1f})")
+        self._bump()
+        return part, "table"
