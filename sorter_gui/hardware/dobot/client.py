@@ -88,6 +88,8 @@ class DobotMagician(Arm):
     clear_on_connect:
         Run the full startup (clear alarms and queue, start execution, set parameters). Off for
         tools that only read the state (``sorter-arm pose``/``alarms``).
+    pump_off_on_close:
+        Switch the gripper pump off in :meth:`close` (off for ``sorter-arm grip close``).
     """
 
     name = "dobot"
@@ -109,6 +111,7 @@ class DobotMagician(Arm):
         poll_interval_s: float = 0.01,
         settle_s: float = 0.5,
         clear_on_connect: bool = True,
+        pump_off_on_close: bool = True,
         link_factory: Callable[..., SerialLink] = SerialLink,
     ) -> None:
         if time_scale <= 0:
@@ -125,6 +128,7 @@ class DobotMagician(Arm):
         self.poll_interval_s = poll_interval_s
         self.settle_s = settle_s
         self.clear_on_connect = clear_on_connect
+        self.pump_off_on_close = pump_off_on_close
         self._link_factory = link_factory
         self._motion = MotionParams(
             xyz_velocity=speed_mm_s,
@@ -226,7 +230,7 @@ class DobotMagician(Arm):
         link, self._link = self._link, None
         if link is None:
             return
-        if link.is_open and self.clear_on_connect:
+        if link.is_open and self.clear_on_connect and self.pump_off_on_close:
             try:  # pump off when idle, best effort
                 link.request(p.gripper(False, False, queued=False), retries=0)
             except ArmError as exc:

@@ -139,6 +139,7 @@ class DobotEmulator:
         self._received: list[p.Frame] = []
         self._replies_sent = 0
         self._replies_dropped = 0
+        self._max_queue_length = 0
         self._master: int | None = None
         self._slave: int | None = None
         self._port = ""
@@ -264,6 +265,12 @@ class DobotEmulator:
     def replies_dropped(self) -> int:
         with self._cond:
             return self._replies_dropped
+
+    @property
+    def max_queue_length(self) -> int:
+        """The most commands that were ever waiting in the queue at once."""
+        with self._cond:
+            return self._max_queue_length
 
     def raise_alarm(self, code: int) -> None:
         """Set an alarm as if the firmware had detected a fault (pauses the queue)."""
@@ -450,6 +457,7 @@ class DobotEmulator:
             return None
         self._state.next_index += 1
         self._queue.append(_Queued(self._state.next_index, frame))
+        self._max_queue_length = max(self._max_queue_length, len(self._queue))
         self._cond.notify_all()
         return p.Frame(frame.cmd, frame.ctrl, p.pack_u64(self._state.next_index))
 

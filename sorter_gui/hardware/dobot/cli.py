@@ -1,0 +1,151 @@
+"""``sorter-arm``: drive a DOBOT Magician from the shell, or serve the emulator.
+
+    sorter-arm [--port PORT] pose | home | move X Y Z [R] [--mode jump|movj|movl]
+               | grip open|close|off | alarms | clear-alarms | estop
+    sorter-arm emulate [--time-scale S] [--drop P] [--corrupt P] [--delay S]
+
+Every command waits for completion; ``pose`` and ``alarms`` print JSON. Exit status: 0 done,
+1 arm or port error (no arm, no reply), 2 bad usage, 3 target refused (nothing sent), 4 alarm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+
+from sorter_gui.hardware.arm import ArmAlarm, ArmError, ArmLimitError, GripperState, MoveMode, Pose
+from sorter_gui.hardware.dobot import protocol as p
+from sorter_gui.hardware.dobot.client import DobotMagician
+from sorter_gui.hardware.dobot.emulator import DobotEmulator, Faults
+from sorter_gui.log import setup_logging
+
+log = logging.getLogger(__name__)
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+EXIT_ERROR, EXIT_USAGE, EXIT_REFUSED, EXIT_ALARM = 1, 2, 3, 4
+READ_ONLY = {"pose", "alarms", "clear-alarms", "estop"}
+GRIP_STATES = {"open": GripperState.OPEN, "close": GripperState.CLOSED, "off": GripperState.OFF}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sorter-arm", description="Drive a DOBOT Magician over its serial protocol."
+    )
+    parser.add_argument("--port", help="serial port (default: find the arm by USB VID/PID)")
+    parser.add_argument(
+        "--timeout", type=float, default=0.3, help="reply timeout per request, s (default 0.3)"
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log every step")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub.add_parser("pose", help="print the current pose as JSON")
+    sub.add_parser("home", help="run the homing sequence")
+    move = sub.add_parser("move", help="move to X Y Z [R] (mm, deg) and wait")
+    for axis in ("x", "y", "z"):
+        move.add_argument(axis, type=float, help=f"{axis} in mm")
+    move.add_argument("r", type=float, nargs="?", default=None, help="tool angle in deg")
+    move.add_argument("--mode", choices=[m.value for m in MoveMode], default="jump")
+    grip = sub.add_parser("grip", help="open or close the gripper, or switch the pump off")
+    grip.add_argument("state", choices=sorted(GRIP_STATES))
+    sub.add_parser("alarms", help="print the active alarms as JSON")
+    sub.add_parser("clear-alarms", help="clear all alarms")
+    sub.add_parser("estop", help="force-stop the arm and clear its queue")
+    emulate = sub.add_parser("emulate", help="serve the DOBOT emulator on a pty until Ctrl+C")
+    emulate.add_argument("--time-scale", type=float, default=1.0, help="motion time factor")
+    emulate.add_argument("--drop", type=float, default=0.0, help="reply drop probability")
+    emulate.add_argument("--corrupt", type=float, default=0.0, help="reply corruption prob.")
+    emulate.add_argument("--delay", type=float, default=0.0, help="seconds added to replies")
+    emulate.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    setup_logging(logging.DEBUG if args.verbose else logging.WARNING)
+    try:
+        if args.command == "emulate":
+            return _emulate(args)
+        return _run(args)
+    except ArmLimitError as exc:
+        return _fail(str(exc), EXIT_REFUSED)
+    except ArmAlarm as exc:
+        return _fail(str(exc), EXIT_ALARM)
+    except (ArmError, ValueError) as exc:
+        return _fail(str(exc), EXIT_ERROR)
+    except KeyboardInterrupt:
+        return _fail("interrupted", EXIT_ERROR)
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"sorter-arm: error: {message}", file=sys.stderr)
+    return code
+
+
+def _run(args: argparse.Namespace) -> int:
+    target: Pose | None = None
+    if args.command == "move":
+        target = Pose(args.x, args.y, args.z, 0.0 if args.r is None else args.r)
+        if args.r is None:
+            target = DobotMagician().limits.fit_rotation(target)
+        DobotMagician().limits.check(target)  # refuse before even opening the port
+    arm = DobotMagician(
+        args.port,
+        request_timeout_s=args.timeout,
+        clear_on_connect=args.command not in READ_ONLY,
+        pump_off_on_close=args.command != "grip",
+    )
+    with arm:
+        if args.command == "pose":
+            pose, joints = arm.pose(), arm.joints()
+            print(
+                json.dumps(
+                    {"x": pose.x, "y": pose.y, "z": pose.z, "r": pose.r, "joints": list(joints)}
+                )
+            )
+        elif args.command == "home":
+            arm.home()
+        elif args.command == "move":
+            assert target is not None
+            arm.move_to(target, MoveMode(args.mode))
+        elif args.command == "grip":
+            arm.set_gripper(GRIP_STATES[args.state])
+        elif args.command == "alarms":
+            codes = arm.alarms()
+            print(
+                json.dumps(
+                    {
+                        "alarms": [
+                            {"code": c, "hex": f"0x{c:02X}", "name": p.alarm_name(c)} for c in codes
+                        ]
+                    }
+                )
+            )
+        elif args.command == "clear-alarms":
+            arm.clear_alarms()
+        elif args.command == "estop":
+            arm.emergency_stop()
+    return 0
+
+
+def _emulate(args: argparse.Namespace) -> int:
+    faults = Faults(drop_reply=args.drop, corrupt_reply=args.corrupt, delay_s=args.delay)
+    emulator = DobotEmulator(time_scale=args.time_scale, faults=faults, seed=args.seed)
+    done = threading.Event()
+    # installed explicitly: a shell starting us in the background may have ignored SIGINT
+    handlers = {sig: signal.signal(sig, lambda *_: done.set()) for sig in STOP_SIGNALS}
+    with emulator:
+        print(emulator.port, flush=True)
+        print(f"DOBOT emulator serving on {emulator.port}; Ctrl+C to stop", file=sys.stderr)
+        done.wait()
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
