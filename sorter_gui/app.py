@@ -2,12 +2,62 @@
 
 from __future__ import annotations
 
+import argparse
+import logging
+import signal
 import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from sorter_gui.log import setup_logging
+
+log = logging.getLogger(__name__)
 
 
-def main(argv: list[str] | None = None) -> int:
-    print("sorter-gui: the operator window is not built yet (issue 7).", file=sys.stderr)
-    return 0
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sorter-gui", description="the sorting cell's operator window")
+    p.add_argument(
+        "--config", type=Path, default=None, help="config TOML (default: simulated cell)"
+    )
+    p.add_argument("--sim", action="store_true", help="use the simulated camera and arm")
+    p.add_argument("--log-file", type=Path, default=None, help="also log to this rotating file")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_logging(logging.INFO, args.log_file)
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from sorter_gui.cell.backends import SIM_CONFIG, build_cell, force_sim
+    from sorter_gui.cell.services import make_services
+    from sorter_gui.config import ConfigError, load_app_config
+    from sorter_gui.widgets.main_window import MainWindow
+
+    config_path = args.config or SIM_CONFIG
+    try:
+        config = load_app_config(config_path)
+        if args.sim:
+            config = force_sim(config)
+        parts = build_cell(config)
+    except (ConfigError, OSError, RuntimeError) as exc:
+        print(f"sorter-gui: {exc}", file=sys.stderr)
+        return 2
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setApplicationName("sorter-gui")
+    services = make_services(parts, config_path)
+    window = MainWindow(services)
+    app.aboutToQuit.connect(services.shutdown)
+    services.start()
+    window.resize(1500, 950)
+    window.show()
+    # Ctrl+C in the terminal closes the window cleanly (the timer lets Python see the signal)
+    signal.signal(signal.SIGINT, lambda *_: window.close())
+    keepalive = QTimer()
+    keepalive.timeout.connect(lambda: None)
+    keepalive.start(200)
+    return int(app.exec())
 
 
 if __name__ == "__main__":

@@ -1,0 +1,179 @@
+"""Config → backends → the parts a sorting job needs (camera, arm, detector, mapping, bins).
+
+Shared by ``sorter-job`` and ``sorter-gui``'s composition root; no threads here.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sorter_gui.calibration.mapping import PlanarMapping
+from sorter_gui.cell.job import JobSettings
+from sorter_gui.cell.tasks import Point3
+from sorter_gui.config import AppConfig, ConfigError
+from sorter_gui.hardware.arm import Arm
+from sorter_gui.hardware.camera import Camera
+from sorter_gui.hardware.camera_factory import make_camera
+from sorter_gui.vision.detection import CATEGORIES, Detector
+
+log = logging.getLogger(__name__)
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[2]
+SIM_CONFIG = PACKAGE_ROOT / "resources" / "config" / "sim_cell.toml"
+
+
+@dataclass
+class CellParts:
+    config: AppConfig
+    camera: Camera
+    arm: Arm
+    detector: Detector
+    mapping: PlanarMapping
+    bins: dict[str, Point3]
+    world: Any = None  # the SimWorld on the simulated cell
+
+    def job_settings(self) -> JobSettings:
+        return job_settings(self.config, self.mapping, self.bins)
+
+
+def force_sim(config: AppConfig) -> AppConfig:
+    """``--sim``: the simulated camera and arm, whatever the file says."""
+    return config.model_copy(
+        update={
+            "camera": config.camera.model_copy(update={"backend": "sim"}),
+            "arm": config.arm.model_copy(update={"backend": "sim"}),
+        }
+    )
+
+
+def make_world(config: AppConfig) -> Any:
+    from sorter_gui import sim
+
+    return sim.SimWorld(sim.make_scene(seed=config.sim.seed, parts=config.sim.parts))
+
+
+def make_arm(config: AppConfig, world: Any = None, port: str | None = None) -> Arm:
+    arm_cfg = config.arm
+    if arm_cfg.backend == "sim":
+        from sorter_gui.sim import SimArm
+
+        if world is None:
+            raise ConfigError("arm.backend 'sim' needs the simulated camera (camera.backend 'sim')")
+        return SimArm(world, speed_mm_s=arm_cfg.speed_mm_s, time_scale=arm_cfg.time_scale)
+    from sorter_gui.hardware.dobot import DobotMagician
+
+    return DobotMagician(
+        port or arm_cfg.port,  # None: found by its USB id
+        speed_mm_s=arm_cfg.speed_mm_s,
+        acceleration_mm_s2=arm_cfg.acceleration_mm_s2,
+        jump_height_mm=arm_cfg.jump_height_mm,
+    )
+
+
+def list_serial_ports() -> list[str]:
+    """Serial devices for the arm panel's port chooser."""
+    from serial.tools import list_ports
+
+    return sorted(info.device for info in list_ports.comports())
+
+
+def make_detector(config: AppConfig) -> Detector:
+    """DiffDDet from ``detector.model``; the classical detector when it is absent or unusable."""
+    det = config.detector
+    if det.kind == "diffddet":
+        if det.model is None or not Path(det.model).is_file():
+            log.warning(
+                "DiffDDet model %s not found: using the classical detector instead",
+                det.model,
+            )
+        else:
+            try:
+                from sorter_gui.vision.diffddet import load_detector
+
+                detector = load_detector(
+                    det.model,
+                    device=det.device,
+                    steps=det.steps,
+                    score_threshold=det.score_threshold,
+                )
+                log.info("detector: DiffDDet from %s", det.model)
+                return detector
+            except Exception as exc:  # any failure to load falls back, loudly
+                log.warning(
+                    "DiffDDet model %s could not be loaded (%s): using the classical detector",
+                    det.model,
+                    exc,
+                )
+    from sorter_gui.vision.classic import ClassicDetector
+
+    log.info("detector: classical")
+    return ClassicDetector()
+
+
+def make_mapping(config: AppConfig, camera: Camera) -> PlanarMapping:
+    """The calibration: a file, else the config's homography, else (sim) the camera's own."""
+    cal = config.calibration
+    if cal.file is not None and Path(cal.file).is_file():
+        from sorter_gui.calibration.store import load_calibration
+
+        mapping = load_calibration(cal.file).mapping
+        log.info("calibration from %s", cal.file)
+        return mapping
+    if cal.homography is not None:
+        try:
+            return PlanarMapping(cal.homography, gripper_offset_deg=cal.angle_offset_deg)
+        except ValueError as exc:
+            raise ConfigError(f"calibration.homography: {exc}") from None
+    known = getattr(camera, "mapping", None)
+    if callable(known):
+        log.info("calibration: the simulated camera's known mapping (no calibration configured)")
+        return known()
+    raise ConfigError(
+        "calibration: no calibration file or homography configured "
+        "(run sorter-calibrate, or set calibration.file)"
+    )
+
+
+def make_bins(config: AppConfig, world: Any = None) -> dict[str, Point3]:
+    bins: dict[str, Point3] = {}
+    if world is not None:
+        bins.update({k: tuple(map(float, v)) for k, v in dict(world.bins).items()})
+    for name, b in config.bins.items():
+        bins[name] = (b.x_mm, b.y_mm, b.z_mm)
+    missing = [c for c in CATEGORIES if c not in bins]
+    if missing:
+        raise ConfigError(
+            f"bins: no bin for {', '.join(missing)} (add [bins.<category>] x_mm, y_mm)"
+        )
+    unknown = [name for name in bins if name not in CATEGORIES]
+    if unknown:
+        raise ConfigError(
+            f"bins: unknown category {', '.join(unknown)} (expected {', '.join(CATEGORIES)})"
+        )
+    return bins
+
+
+def job_settings(config: AppConfig, mapping: PlanarMapping, bins: dict[str, Point3]) -> JobSettings:
+    return JobSettings(
+        mapping=mapping,
+        bins=bins,
+        grip_z_mm=config.arm.table_z_mm,
+        approach_z_mm=config.arm.approach_z_mm,
+        dwell_s=config.arm.gripper_dwell_s,
+        max_retries=config.job.max_retries,
+        config_snapshot=config.model_dump(mode="json"),
+    )
+
+
+def build_cell(config: AppConfig) -> CellParts:
+    """Everything from the config, nothing opened or connected yet."""
+    world = make_world(config) if "sim" in (config.camera.backend, config.arm.backend) else None
+    camera = make_camera(config.camera, world=world)
+    arm = make_arm(config, world)
+    detector = make_detector(config)
+    mapping = make_mapping(config, camera)
+    bins = make_bins(config, world if config.arm.backend == "sim" else None)
+    return CellParts(config, camera, arm, detector, mapping, bins, world)

@@ -1,0 +1,127 @@
+"""The detector service: runs on the latest frame only, in its own thread.
+
+``submit`` (any thread) replaces the pending frame; at most one wake-up is queued, so a slow
+detector skips frames instead of building a backlog. The job's own detections go through
+``detect_now`` in the job thread, serialised with the live ones by one lock.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from PySide6.QtCore import QObject, QThread, Signal, Slot
+
+from sorter_gui.cell.threads import start_worker, stop_thread
+from sorter_gui.hardware.camera import Frame
+from sorter_gui.vision.detection import Detection, Detector
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DetectionResult:
+    frame_id: int
+    timestamp_s: float
+    detections: tuple[Detection, ...]
+    latency_s: float
+
+
+class DetectWorker(QObject):
+    result_ready = Signal(object)  # DetectionResult
+    error = Signal(str)
+    _wake = Signal()
+
+    def __init__(self, detector: Detector, lock: threading.Lock) -> None:
+        super().__init__()
+        self._detector = detector
+        self._detector_lock = lock
+        self._pending: Frame | None = None
+        self._scheduled = False
+        self._lock = threading.Lock()
+        self._wake.connect(self._process)
+        self.skipped = 0
+
+    def submit(self, frame: Frame) -> None:
+        with self._lock:
+            if self._pending is not None:
+                self.skipped += 1
+            self._pending = frame
+            wake = not self._scheduled
+            self._scheduled = True
+        if wake:
+            self._wake.emit()
+
+    @Slot()
+    def _process(self) -> None:
+        with self._lock:
+            frame, self._pending = self._pending, None
+            self._scheduled = False
+        if frame is None or QThread.currentThread().isInterruptionRequested():
+            return
+        t0 = time.monotonic()
+        try:
+            with self._detector_lock:
+                detections = self._detector.detect(frame.image)
+        except Exception as exc:  # a broken detector must not kill the thread
+            log.exception("live detection failed")
+            self.error.emit(f"detector: {exc}")
+            return
+        self.result_ready.emit(
+            DetectionResult(
+                frame.frame_id, frame.timestamp_s, tuple(detections), time.monotonic() - t0
+            )
+        )
+
+
+class DetectorService(QObject):
+    result_ready = Signal(object)
+    error = Signal(str)
+
+    def __init__(self, detector: Detector, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self.detector = detector
+        self._lock = threading.Lock()
+        self._worker: DetectWorker | None = None
+        self._thread: QThread | None = None
+        self.live = True
+        self.last_latency_s = 0.0
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.isRunning()
+
+    def start(self) -> None:
+        if self.running:
+            return
+        self._worker = DetectWorker(self.detector, self._lock)
+        self._worker.result_ready.connect(self._on_result)
+        self._worker.error.connect(self.error)
+        self._thread = start_worker(self._worker, "detector")
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        if self._thread is not None:
+            stop_thread(self._thread, timeout_s)
+            self._thread = None
+
+    @Slot(object)
+    def submit(self, frame: Frame) -> None:
+        """Offer a frame for live detection (thread-safe; stale pending frames are dropped)."""
+        if self.live and self._worker is not None:
+            self._worker.submit(frame)
+
+    @Slot(object)
+    def _on_result(self, result: DetectionResult) -> None:
+        self.last_latency_s = result.latency_s
+        self.result_ready.emit(result)
+
+    def detect_now(self, image: np.ndarray) -> list[Detection]:
+        """Detect in the calling thread (the job's), never concurrently with live detection."""
+        t0 = time.monotonic()
+        with self._lock:
+            detections = self.detector.detect(image)
+        self.last_latency_s = time.monotonic() - t0
+        return detections

@@ -1,0 +1,152 @@
+"""``sorter-job``: one sorting job, headless, with progress lines and a JSON summary.
+
+Without ``--config`` the shipped simulated-cell config is used. ``--json``: the last line of
+output is one JSON object (parts found/left, picks, per category, path lengths, phase times).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from sorter_gui.cell.backends import SIM_CONFIG, CellParts, build_cell, force_sim
+from sorter_gui.cell.job import JobEvents, JobState, PickOutcome, SortJob
+from sorter_gui.cell.planner_service import plan_function
+from sorter_gui.cell.records import JobRecords
+from sorter_gui.cell.tasks import PickTask
+from sorter_gui.config import ConfigError, load_app_config
+from sorter_gui.hardware.arm import Arm, ArmError, PickParams, Pose
+from sorter_gui.hardware.camera import Camera, CameraError, Frame
+from sorter_gui.log import setup_logging
+from sorter_gui.planning import PlanResult
+
+log = logging.getLogger(__name__)
+
+
+class DirectArm:
+    """The CLI's arm lane: direct calls, one at a time."""
+
+    def __init__(self, arm: Arm) -> None:
+        self.arm = arm
+        self._lock = threading.Lock()
+
+    def pick_and_place(self, pick: Pose, drop: Pose, params: PickParams) -> None:
+        with self._lock:
+            self.arm.pick_and_place(pick, drop, params)
+
+    def pose(self) -> Pose:
+        with self._lock:
+            return self.arm.pose()
+
+
+def direct_capture(camera: Camera, timeout_s: float = 10.0):
+    def capture(after_s: float) -> Frame:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            frame = camera.grab(timeout_s=max(0.1, deadline - time.monotonic()))
+            if frame.timestamp_s >= after_s:
+                return frame
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no frame newer than the request within {timeout_s:.0f} s")
+
+    return capture
+
+
+class Progress(JobEvents):
+    def __init__(self, out=sys.stdout) -> None:
+        self.out = out
+
+    def _say(self, text: str) -> None:
+        print(text, file=self.out, flush=True)
+
+    def state_changed(self, state: JobState, reason: str) -> None:
+        self._say(f"[{state.value}]" + (f" {reason}" if reason else ""))
+
+    def detected(self, round: int, frame: Frame, tasks: Sequence[PickTask]) -> None:
+        self._say(f"frame {frame.frame_id}: {len(tasks)} parts")
+
+    def planned(self, round: int, ordered: Sequence[PickTask], result: PlanResult) -> None:
+        self._say(
+            f"plan ({result.method}): {len(ordered)} picks, {result.length:.0f} mm, "
+            f"{result.generations} generations"
+        )
+
+    def pick_changed(self, outcome: PickOutcome) -> None:
+        if outcome.status == "picking":
+            return
+        t = outcome.task
+        self._say(
+            f"  {outcome.seq:3d}. {t.id:8s} {t.category_name:12s} d{t.direction} "
+            f"at ({t.pick[0]:6.1f}, {t.pick[1]:6.1f}) r {t.r:6.1f}: {outcome.status}"
+            + (f" ({outcome.error})" if outcome.error else "")
+        )
+
+    def verified(self, round: int, frame: Frame, remaining: Sequence[PickTask]) -> None:
+        self._say(f"verify: {len(remaining)} parts left")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sorter-job", description=__doc__.splitlines()[0])
+    p.add_argument("--config", type=Path, default=None, help=f"config TOML (default {SIM_CONFIG})")
+    p.add_argument("--sim", action="store_true", help="use the simulated camera and arm")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
+    p.add_argument("--no-records", action="store_true", help="do not write the job database")
+    return p
+
+
+def run_job(parts: CellParts, records: JobRecords | None, events: JobEvents) -> dict:
+    camera, arm = parts.camera, parts.arm
+    camera.open()
+    try:
+        arm.connect()
+        try:
+            job = SortJob(
+                parts.job_settings(),
+                capture=direct_capture(camera),
+                detect=parts.detector.detect,
+                plan_fn=plan_function(parts.config.planner),
+                arm=DirectArm(arm),
+                events=events,
+                records=records,
+            )
+            return job.run()
+        finally:
+            arm.close()
+    finally:
+        camera.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_logging(logging.WARNING if args.json else logging.INFO)
+    try:
+        config = load_app_config(args.config or SIM_CONFIG)
+        if args.sim:
+            config = force_sim(config)
+        parts = build_cell(config)
+        records = None if args.no_records else JobRecords(config.job.records)
+        summary = run_job(parts, records, Progress(sys.stderr if args.json else sys.stdout))
+    except (ConfigError, CameraError, ArmError, OSError, KeyError) as exc:
+        print(f"sorter-job: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        p = summary["picks"]
+        print(
+            f"{summary['state']}: {summary['parts_found']} found, {summary['parts_left']} left; "
+            f"picks done {p['done']}, failed {p['failed']}, retried {p['retried']}; path "
+            f"{summary['path_mm']['planned']:.0f} mm planned vs "
+            f"{summary['path_mm']['detection_order']:.0f} mm in detection order"
+        )
+    return 0 if summary["state"] == "done" and summary["parts_left"] == 0 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

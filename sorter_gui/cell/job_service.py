@@ -1,0 +1,207 @@
+"""The GUI's sorting job: :class:`~sorter_gui.cell.job.SortJob` run in its own thread, its
+events turned into signals, its camera / detector / arm calls routed through the services."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from PySide6.QtCore import QObject, QThread, Signal, Slot
+
+from sorter_gui.cell.arm_service import ArmService
+from sorter_gui.cell.camera_service import CameraService
+from sorter_gui.cell.detector_service import DetectorService
+from sorter_gui.cell.job import JobEvents, JobSettings, JobState, PickOutcome, SortJob
+from sorter_gui.cell.planner_service import PlanFn
+from sorter_gui.cell.records import JobRecords
+from sorter_gui.cell.tasks import PickTask
+from sorter_gui.cell.threads import start_worker, stop_thread
+from sorter_gui.hardware.camera import Frame
+from sorter_gui.planning import GenerationStats, PlanResult
+
+log = logging.getLogger(__name__)
+
+
+class JobWorker(QObject):
+    """Lives in the job thread; runs one job per ``run`` call and re-emits its events."""
+
+    state_changed = Signal(object, str)  # JobState, reason
+    detected = Signal(int, object, object)  # round, Frame, tuple[PickTask, ...]
+    generation_done = Signal(int, object)  # round, GenerationStats
+    plan_ready = Signal(int, object, object)  # round, tuple[PickTask, ...] in order, PlanResult
+    pick_updated = Signal(object)  # PickOutcome
+    verified_frame = Signal(int, object, object)  # round, Frame, remaining tasks
+    job_finished = Signal(object)  # summary dict
+
+    @Slot(object)
+    def run(self, job: SortJob) -> None:
+        summary = job.run()
+        self.job_finished.emit(summary)
+
+    # JobEvents, called in this thread
+    def state_changed_cb(self, state: JobState, reason: str) -> None:
+        self.state_changed.emit(state, reason)
+
+    def detected_cb(self, round: int, frame: Frame, tasks: Sequence[PickTask]) -> None:
+        self.detected.emit(round, frame, tuple(tasks))
+
+    def generation_cb(self, round: int, stats: GenerationStats) -> None:
+        self.generation_done.emit(round, stats)
+
+    def planned_cb(self, round: int, ordered: Sequence[PickTask], result: PlanResult) -> None:
+        self.plan_ready.emit(round, tuple(ordered), result)
+
+    def pick_cb(self, outcome: PickOutcome) -> None:
+        self.pick_updated.emit(outcome)
+
+    def verified_cb(self, round: int, frame: Frame, remaining: Sequence[PickTask]) -> None:
+        self.verified_frame.emit(round, frame, tuple(remaining))
+
+
+class _Bridge(JobEvents):
+    """Keeps JobEvents' method names off the QObject (they would clash with its signals)."""
+
+    def __init__(self, worker: JobWorker) -> None:
+        self.w = worker
+
+    def state_changed(self, state: JobState, reason: str) -> None:
+        self.w.state_changed_cb(state, reason)
+
+    def detected(self, round: int, frame: Frame, tasks: Sequence[PickTask]) -> None:
+        self.w.detected_cb(round, frame, tasks)
+
+    def generation(self, round: int, stats: GenerationStats) -> None:
+        self.w.generation_cb(round, stats)
+
+    def planned(self, round: int, ordered: Sequence[PickTask], result: PlanResult) -> None:
+        self.w.planned_cb(round, ordered, result)
+
+    def pick_changed(self, outcome: PickOutcome) -> None:
+        self.w.pick_cb(outcome)
+
+    def verified(self, round: int, frame: Frame, remaining: Sequence[PickTask]) -> None:
+        self.w.verified_cb(round, frame, remaining)
+
+
+class JobService(QObject):
+    """Start / pause / resume / stop / e-stop sorting jobs. One job at a time."""
+
+    state_changed = Signal(object, str)
+    detected = Signal(int, object, object)
+    generation = Signal(int, object)
+    planned = Signal(int, object, object)
+    pick_changed = Signal(object)
+    verified = Signal(int, object, object)
+    finished = Signal(object)
+    _run = Signal(object)
+
+    def __init__(
+        self,
+        settings: JobSettings,
+        camera: CameraService,
+        detector: DetectorService,
+        arm: ArmService,
+        plan_fn: PlanFn,
+        records: JobRecords | None = None,
+        capture_timeout_s: float = 10.0,
+        parent: QObject | None = None,
+    ) -> None:
+        super().__init__(parent)
+        self.settings = settings
+        self.camera = camera
+        self.detector = detector
+        self.arm = arm
+        self.plan_fn = plan_fn
+        self.records = records
+        self.capture_timeout_s = capture_timeout_s
+        self.job: SortJob | None = None
+        self.state = JobState.IDLE
+        self.reason = ""
+        self.started_at: float | None = None
+        self.summary: dict[str, Any] | None = None
+        self._worker: JobWorker | None = None
+        self._thread: QThread | None = None
+
+    def start_thread(self) -> None:
+        if self._thread is not None:
+            return
+        worker = JobWorker()
+        worker.state_changed.connect(self._on_state)
+        worker.detected.connect(self.detected)
+        worker.generation_done.connect(self.generation)
+        worker.plan_ready.connect(self.planned)
+        worker.pick_updated.connect(self.pick_changed)
+        worker.verified_frame.connect(self.verified)
+        worker.job_finished.connect(self._on_finished)
+        self._run.connect(worker.run)
+        self._worker = worker
+        self._thread = start_worker(worker, "job")
+
+    def shutdown(self, timeout_s: float = 15.0) -> None:
+        if self.running and self.job is not None:
+            self.job.stop()
+        if self._thread is not None:
+            stop_thread(self._thread, timeout_s)
+            self._thread = None
+
+    @property
+    def running(self) -> bool:
+        return self.job is not None and not self.state.finished and self.state != JobState.IDLE
+
+    def start(self) -> bool:
+        """Start a job; False (with a log line) when one runs or the cell is not ready."""
+        if self.running:
+            log.warning("a job is already running")
+            return False
+        if self.arm.estopped:
+            log.error("cannot start: the emergency stop is active (reset it first)")
+            return False
+        if not self.camera.running:
+            log.error("cannot start: the camera is not running")
+            return False
+        self.start_thread()
+        self.job = SortJob(
+            self.settings,
+            capture=lambda after: self.camera.capture_after(after, self.capture_timeout_s),
+            detect=self.detector.detect_now,
+            plan_fn=self.plan_fn,
+            arm=self.arm.lane(),
+            records=self.records,
+        )
+        self.job.events = _Bridge(self._worker)  # type: ignore[arg-type]
+        self.summary = None
+        self.started_at = time.monotonic()
+        self.state = JobState.CAPTURING
+        self._run.emit(self.job)
+        return True
+
+    def pause(self) -> None:
+        if self.job is not None:
+            self.job.pause()
+
+    def resume(self) -> None:
+        if self.job is not None:
+            self.job.resume()
+
+    def stop(self) -> None:
+        if self.job is not None:
+            self.job.stop()
+
+    def estop(self) -> None:
+        """E-stop: the arm first (its own lane, this thread), then the job."""
+        self.arm.emergency_stop()
+        if self.job is not None:
+            self.job.estop()
+
+    @Slot(object, str)
+    def _on_state(self, state: JobState, reason: str) -> None:
+        self.state = state
+        self.reason = reason
+        self.state_changed.emit(state, reason)
+
+    @Slot(object)
+    def _on_finished(self, summary: dict[str, Any]) -> None:
+        self.summary = summary
+        self.finished.emit(summary)

@@ -1,0 +1,104 @@
+"""Detections → pick tasks: the only place pixels become table millimetres and gripper angles.
+
+Everything goes through :class:`~sorter_gui.calibration.mapping.PlanarMapping`
+(``pixel_to_table`` and ``gripper_angle``), so swapping the calibration swaps the conversion.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from sorter_gui.calibration.mapping import PlanarMapping
+from sorter_gui.hardware.arm import PickParams, Pose
+from sorter_gui.vision.detection import CATEGORIES, DIRECTION_DEGREES, Detection
+
+Point3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class PickTask:
+    """One part to move: grasp at ``pick`` (mm) with tool angle ``r`` (deg), release at ``drop``."""
+
+    id: str
+    pick: Point3
+    r: float
+    drop: Point3
+    category: int
+    direction: int
+    score: float
+    pixel: tuple[float, float]
+    detection: Detection
+
+    @property
+    def category_name(self) -> str:
+        return CATEGORIES[self.category]
+
+    @property
+    def pick_pose(self) -> Pose:
+        return Pose(self.pick[0], self.pick[1], self.pick[2], self.r)
+
+    @property
+    def drop_pose(self) -> Pose:
+        return Pose(self.drop[0], self.drop[1], self.drop[2], self.r)
+
+
+def tasks_from_detections(
+    detections: Sequence[Detection],
+    mapping: PlanarMapping,
+    bins: Mapping[str, Point3],
+    grip_z_mm: float,
+    id_prefix: str = "p",
+) -> list[PickTask]:
+    """Turn detections into pick tasks, in detection order.
+
+    Raises ``KeyError`` naming the category when ``bins`` has no bin for a detected category.
+    """
+    tasks: list[PickTask] = []
+    for index, det in enumerate(detections):
+        name = CATEGORIES[det.category]
+        if name not in bins:
+            raise KeyError(f"no bin configured for category '{name}' (bins: {sorted(bins)})")
+        u, v = det.center
+        x, y = (float(c) for c in mapping.pixel_to_table([(u, v)])[0])
+        r = mapping.gripper_angle(u, v, det.image_angle_deg)
+        tasks.append(
+            PickTask(
+                id=f"{id_prefix}{index + 1}",
+                pick=(x, y, grip_z_mm),
+                r=r,
+                drop=tuple(float(c) for c in bins[name]),  # type: ignore[arg-type]
+                category=det.category,
+                direction=det.direction,
+                score=det.score,
+                pixel=(u, v),
+                detection=det,
+            )
+        )
+    return tasks
+
+
+def pick_params(
+    table_z_mm: float, approach_z_mm: float, drop_z_mm: float, dwell_s: float
+) -> PickParams:
+    return PickParams(
+        grip_z_mm=table_z_mm, approach_z_mm=approach_z_mm, drop_z_mm=drop_z_mm, dwell_s=dwell_s
+    )
+
+
+def remaining_near(
+    tasks: Sequence[PickTask], remaining: Sequence[PickTask], radius_mm: float
+) -> set[str]:
+    """Ids of ``tasks`` that still have a part (one of ``remaining``) within ``radius_mm``."""
+    still: set[str] = set()
+    for task in tasks:
+        for part in remaining:
+            if math.dist(task.pick[:2], part.pick[:2]) <= radius_mm:
+                still.add(task.id)
+                break
+    return still
+
+
+def direction_name(direction: int) -> str:
+    return f"{direction} ({DIRECTION_DEGREES[direction]}°)"

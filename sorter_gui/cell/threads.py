@@ -1,0 +1,49 @@
+"""Worker threads: QObject worker + ``moveToThread``, stopped cooperatively, never terminated.
+
+Every thread started here is registered so tests can check that none is left running.
+"""
+
+from __future__ import annotations
+
+import logging
+import weakref
+
+from PySide6.QtCore import QObject, QThread
+
+log = logging.getLogger(__name__)
+
+_threads: weakref.WeakSet[QThread] = weakref.WeakSet()
+
+
+def start_worker(worker: QObject, name: str) -> QThread:
+    """Move ``worker`` to a new thread named ``name`` and start its event loop."""
+    thread = QThread()
+    thread.setObjectName(name)
+    worker.moveToThread(thread)
+    _threads.add(thread)
+    thread.start()
+    return thread
+
+
+def stop_thread(thread: QThread, timeout_s: float = 5.0) -> bool:
+    """Ask the thread to stop (interruption flag + quit) and wait; True when it has ended."""
+    if not thread.isRunning():
+        return True
+    thread.requestInterruption()
+    thread.quit()
+    ok = thread.wait(int(timeout_s * 1000))
+    if not ok:
+        log.error("thread %s did not stop within %.1f s", thread.objectName(), timeout_s)
+    return ok
+
+
+def running_threads() -> list[str]:
+    """Names of registered threads still running."""
+    names = []
+    for thread in list(_threads):
+        try:
+            if thread.isRunning():
+                names.append(thread.objectName())
+        except RuntimeError:  # the C++ object is already gone
+            continue
+    return names

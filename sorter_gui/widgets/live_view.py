@@ -1,0 +1,105 @@
+"""The live camera view: a QGraphicsView (no OpenGL) with zoom, pan and overlay layers.
+
+Previews arrive by signal and only the newest is kept; a repaint timer shows it, so frames that
+come faster than the screen can take are dropped here, never queued.
+"""
+
+from __future__ import annotations
+
+from PySide6.QtCore import QRectF, Qt, QTimer, Slot
+from PySide6.QtGui import QImage, QPainter, QPixmap, QWheelEvent
+from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView, QWidget
+
+from sorter_gui.cell.frames import Preview, RateMeter
+from sorter_gui.widgets.overlays import DetectionLayer, PlanLayer
+
+
+class LiveView(QGraphicsView):
+    def __init__(self, parent: QWidget | None = None, repaint_interval_ms: int = 15) -> None:
+        super().__init__(parent)
+        self.setScene(QGraphicsScene(self))
+        self.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, False)
+        self.setDragMode(QGraphicsView.DragMode.ScrollHandDrag)
+        self.setTransformationAnchor(QGraphicsView.ViewportAnchor.AnchorUnderMouse)
+        self.setViewportUpdateMode(QGraphicsView.ViewportUpdateMode.MinimalViewportUpdate)
+        self.setBackgroundBrush(Qt.GlobalColor.darkGray)
+        self.pixmap_item = QGraphicsPixmapItem()
+        self.pixmap_item.setTransformationMode(Qt.TransformationMode.FastTransformation)
+        self.scene().addItem(self.pixmap_item)
+        self.detection_layer = DetectionLayer()
+        self.plan_layer = PlanLayer()
+        self.scene().addItem(self.detection_layer)
+        self.scene().addItem(self.plan_layer)
+        self._pending: Preview | None = None
+        self._frame_size: tuple[int, int] | None = None
+        self._user_zoomed = False
+        self.frames_shown = 0
+        self.last_frame_id = -1
+        self.meter = RateMeter()
+        self._timer = QTimer(self)
+        self._timer.setTimerType(Qt.TimerType.PreciseTimer)
+        self._timer.timeout.connect(self._show_pending)
+        self._timer.start(repaint_interval_ms)
+
+    @Slot(object)
+    def set_preview(self, preview: Preview) -> None:
+        """Keep only the newest preview; the repaint timer shows it."""
+        self._pending = preview
+
+    def stop(self) -> None:
+        self._timer.stop()
+
+    @Slot()
+    def _show_pending(self) -> None:
+        preview, self._pending = self._pending, None
+        if preview is None:
+            return
+        img = preview.image
+        h, w = img.shape[:2]
+        qimage = QImage(img.data, w, h, img.strides[0], QImage.Format.Format_BGR888)
+        self.pixmap_item.setPixmap(QPixmap.fromImage(qimage))  # copies: img may go
+        self.pixmap_item.setScale(1.0 / preview.scale)
+        size = (preview.frame_width, preview.frame_height)
+        if size != self._frame_size:
+            self._frame_size = size
+            self.detection_layer.set_frame_size(*size)
+            self.plan_layer.set_frame_size(*size)
+            self.fit()
+        self.frames_shown += 1
+        self.last_frame_id = preview.frame_id
+        self.meter.tick()
+
+    @property
+    def display_fps(self) -> float:
+        return self.meter.rate()
+
+    def fit(self) -> None:
+        """Fit the frame and the bins into the view (undoes zoom and pan)."""
+        if self._frame_size is None:
+            return
+        w, h = self._frame_size
+        rect = QRectF(0, 0, w, h)
+        pad = self.plan_layer.bin_half_px * 1.5
+        for u, v in self.plan_layer.bins.values():
+            rect = rect.united(QRectF(u - pad, v - pad, 2 * pad, 2 * pad))
+        self.setSceneRect(rect.adjusted(-w, -h, w, h))
+        self.fitInView(rect, Qt.AspectRatioMode.KeepAspectRatio)
+        self._user_zoomed = False
+
+    def zoom(self, factor: float) -> None:
+        self.scale(factor, factor)
+        self._user_zoomed = True
+
+    def wheelEvent(self, event: QWheelEvent) -> None:
+        steps = event.angleDelta().y() / 120.0
+        if steps:
+            self.zoom(1.25**steps)
+        event.accept()
+
+    def mouseDoubleClickEvent(self, event) -> None:
+        self.fit()
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        if not self._user_zoomed:
+            self.fit()

@@ -1,0 +1,321 @@
+"""The operator window (the paper's Fig. 4): live view, plan, arm, job controls, log, status.
+
+It only wires cell services to panels; the services are built and owned by ``app.py``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import Qt, QTimer, Slot
+from PySide6.QtGui import QAction, QCloseEvent
+from PySide6.QtWidgets import (
+    QLabel,
+    QMainWindow,
+    QSplitter,
+    QTabWidget,
+    QVBoxLayout,
+    QWidget,
+)
+
+from sorter_gui.cell.detector_service import DetectionResult
+from sorter_gui.cell.job import JobState, PickOutcome
+from sorter_gui.cell.services import CellServices
+from sorter_gui.cell.tasks import PickTask
+from sorter_gui.planning import GenerationStats, PlanItem, PlanProblem, PlanResult
+from sorter_gui.planning.problem import order_length
+from sorter_gui.widgets.arm_panel import ArmPanel
+from sorter_gui.widgets.job_panel import JobPanel
+from sorter_gui.widgets.live_view import LiveView
+from sorter_gui.widgets.log_panel import LogPanel
+from sorter_gui.widgets.overlays import PlannedPick
+from sorter_gui.widgets.plan_panel import PlanPanel
+from sorter_gui.widgets.settings_dialog import SettingsDialog
+
+log = logging.getLogger(__name__)
+
+BIN_HALF_MM = 20.0
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, services: CellServices, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.services = s = services
+        self.setWindowTitle("sorter — vision-guided sorting cell")
+        self.mapping = s.parts.mapping
+        self.job_method = s.parts.config.planner.method
+        self.last_problem: PlanProblem | None = None
+        self.live_detections = True
+
+        self.view = LiveView()
+        self.plan_panel = PlanPanel()
+        self.arm_panel = ArmPanel(s.arm, s.list_ports, s.parts.config.arm.speed_mm_s)
+        self.job_panel = JobPanel(s.job)
+        self.log_panel = LogPanel()
+        tabs = QTabWidget()
+        tabs.addTab(self.plan_panel, "Plan")
+        tabs.addTab(self.arm_panel, "Arm")
+        self.tabs = tabs
+        right = QSplitter(Qt.Orientation.Vertical)
+        right.addWidget(tabs)
+        right.addWidget(self.log_panel)
+        right.setSizes([600, 200])
+        split = QSplitter(Qt.Orientation.Horizontal)
+        split.addWidget(self.view)
+        split.addWidget(right)
+        split.setSizes([900, 500])
+        central = QWidget()
+        layout = QVBoxLayout(central)
+        layout.addWidget(self.job_panel)
+        layout.addWidget(split, 1)
+        self.setCentralWidget(central)
+
+        self.status_labels = {k: QLabel() for k in ("camera", "view", "detector", "arm", "job")}
+        for label in self.status_labels.values():
+            self.statusBar().addPermanentWidget(label)
+        self._status_timer = QTimer(self)
+        self._status_timer.timeout.connect(self.update_status)
+        self._status_timer.start(500)
+        self._build_menu()
+        self._wire()
+        self._show_bins()
+        self.update_status()
+
+    # --- set-up -------------------------------------------------------------------------
+
+    def _build_menu(self) -> None:
+        file_menu = self.menuBar().addMenu("&File")
+        self.settings_action = QAction("&Settings…", self)
+        self.settings_action.triggered.connect(self.open_settings)
+        file_menu.addAction(self.settings_action)
+        quit_action = QAction("&Quit", self)
+        quit_action.triggered.connect(self.close)
+        file_menu.addAction(quit_action)
+        tools = self.menuBar().addMenu("&Tools")
+        self.calibrate_action = QAction("&Calibrate camera to arm…", self)
+        self.calibrate_action.triggered.connect(self.open_calibration)
+        self.calibrate_action.setEnabled(
+            importlib.util.find_spec("sorter_gui.widgets.calibration_dialog") is not None
+        )
+        tools.addAction(self.calibrate_action)
+        self.compare_action = QAction("Compare &planners on the last parts", self)
+        self.compare_action.triggered.connect(self.compare_planners)
+        tools.addAction(self.compare_action)
+        view_menu = self.menuBar().addMenu("&View")
+        fit = QAction("&Fit image", self)
+        fit.triggered.connect(self.view.fit)
+        view_menu.addAction(fit)
+        live = QAction("&Live detections", self, checkable=True, checked=True)
+        live.toggled.connect(self._set_live)
+        view_menu.addAction(live)
+
+    def _wire(self) -> None:
+        s = self.services
+        s.camera.preview_ready.connect(self.view.set_preview)
+        s.camera.error.connect(lambda m: self.statusBar().showMessage(f"camera: {m}", 5000))
+        s.detector.result_ready.connect(self.on_live_detections)
+        s.log_bridge.record.connect(self.log_panel.append_record)
+        s.job.detected.connect(self.on_job_detected)
+        s.job.generation.connect(self.on_job_generation)
+        s.job.planned.connect(self.on_job_planned)
+        s.job.pick_changed.connect(self.on_pick)
+        s.job.state_changed.connect(self.on_job_state)
+        s.job.finished.connect(self.on_job_finished)
+        s.planner.generation.connect(self.on_compare_generation)
+        s.planner.finished.connect(self.on_compare_finished)
+        s.planner.all_done.connect(lambda: self.plan_panel.compare_button.setEnabled(True))
+        self.plan_panel.compare_requested.connect(self.compare_planners)
+
+    def _pixels(self, xy: Any) -> np.ndarray:
+        return self.mapping.table_to_pixel(np.asarray(xy, dtype=float).reshape(-1, 2))
+
+    def _show_bins(self) -> None:
+        bins = self.services.parts.bins
+        names = list(bins)
+        pixels = self._pixels([bins[n][:2] for n in names])
+        first = next(iter(bins.values()))
+        a, b = self._pixels([first[:2], (first[0] + BIN_HALF_MM, first[1])])
+        self.view.plan_layer.set_bins(
+            {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)},
+            math.dist(a, b),
+        )
+
+    # --- live ---------------------------------------------------------------------------
+
+    def _set_live(self, on: bool) -> None:
+        self.live_detections = on
+        self.services.detector.live = on
+        if not on:
+            self.view.detection_layer.set_detections(())
+
+    @Slot(object)
+    def on_live_detections(self, result: DetectionResult) -> None:
+        if self.live_detections:
+            self.view.detection_layer.set_detections(result.detections)
+
+    # --- job ----------------------------------------------------------------------------
+
+    @Slot(int, object, object)
+    def on_job_detected(self, round: int, frame: object, tasks: tuple[PickTask, ...]) -> None:
+        self.view.detection_layer.set_detections([t.detection for t in tasks])
+        if round == 0:
+            self.plan_panel.plot.clear_runs()
+
+    @Slot(int, object)
+    def on_job_generation(self, round: int, stats: GenerationStats) -> None:
+        self.plan_panel.plot.add_generation(self._job_run_name(round), stats)
+
+    def _job_run_name(self, round: int) -> str:
+        return f"job {self.job_method}" + (f" (retry {round})" if round else "")
+
+    @Slot(int, object, object)
+    def on_job_planned(self, round: int, ordered: tuple[PickTask, ...], result: PlanResult) -> None:
+        pose = self.services.arm.last_pose
+        start = (pose.x, pose.y) if pose else None
+        items = tuple(
+            PlanItem(t.id, (t.pick[0], t.pick[1]), (t.drop[0], t.drop[1])) for t in ordered
+        )
+        if start is not None and items:
+            self.last_problem = PlanProblem(start=start, items=items)
+            self.plan_panel.compare_button.setEnabled(not self.services.planner.busy)
+        in_detection_order = sorted(ordered, key=lambda t: _task_index(t.id))
+        detection_mm = None
+        if self.last_problem is not None:
+            index = {t.id: i for i, t in enumerate(ordered)}
+            detection_mm = order_length(
+                self.last_problem, [index[t.id] for t in in_detection_order]
+            )
+        self.plan_panel.show_result(self._job_run_name(round), result, detection_mm)
+        self.plan_panel.table.set_plan(ordered)
+        start_px = None if start is None else tuple(self._pixels([start])[0])
+        bins = self._pixels([t.drop[:2] for t in ordered]) if ordered else []
+        picks = [
+            PlannedPick(i + 1, t.id, t.category_name, t.pixel, (float(b[0]), float(b[1])))
+            for i, (t, b) in enumerate(zip(ordered, bins, strict=True))
+        ]
+        self.view.plan_layer.set_plan(start_px, picks)
+
+    @Slot(object)
+    def on_pick(self, outcome: PickOutcome) -> None:
+        self.plan_panel.table.set_status(outcome.task.id, outcome.status, outcome.error)
+        self.view.plan_layer.set_status(outcome.task.id, outcome.status)
+
+    @Slot(object, str)
+    def on_job_state(self, state: JobState, reason: str) -> None:
+        self.statusBar().showMessage(f"job {state.value}" + (f": {reason}" if reason else ""))
+        self.settings_action.setEnabled(state.finished or state == JobState.IDLE)
+
+    @Slot(object)
+    def on_job_finished(self, summary: dict[str, Any]) -> None:
+        picks = summary["picks"]
+        log.info(
+            "job %s: %d found, %d left; picks done %d, failed %d, retried %d; %.1f s",
+            summary["state"],
+            summary["parts_found"],
+            summary["parts_left"],
+            picks["done"],
+            picks["failed"],
+            picks["retried"],
+            summary["wall_seconds"],
+        )
+
+    # --- planner comparison (Fig. 8) ------------------------------------------------------
+
+    @Slot()
+    def compare_planners(self) -> None:
+        if self.last_problem is None or self.services.planner.busy:
+            log.warning("no parts planned yet: run a job first")
+            return
+        self.plan_panel.compare_button.setEnabled(False)
+        for name in ("GA", "NN-seeded GA"):
+            self.plan_panel.plot.remove_run(name)
+        self.services.planner.run(self.last_problem, ("ga", "ga-nn"))
+
+    @Slot(str, object)
+    def on_compare_generation(self, method: str, stats: GenerationStats) -> None:
+        self.plan_panel.plot.add_generation(_method_label(method), stats)
+
+    @Slot(str, object)
+    def on_compare_finished(self, method: str, result: PlanResult) -> None:
+        log.info(
+            "%s: %.0f mm after %d generations",
+            _method_label(method),
+            result.length,
+            result.generations,
+        )
+
+    # --- dialogs ------------------------------------------------------------------------
+
+    @Slot()
+    def open_settings(self) -> SettingsDialog:
+        dialog = SettingsDialog(self.services.parts.config, self.services.config_path, self)
+        dialog.finished.connect(lambda _: self._settings_closed(dialog))
+        dialog.open()
+        return dialog
+
+    def _settings_closed(self, dialog: SettingsDialog) -> None:
+        if dialog.saved_config is not None:
+            # planner parameters apply at once; backends at the next start
+            self.services.planner.config = dialog.saved_config.planner
+            self.job_method = dialog.saved_config.planner.method
+            from sorter_gui.cell.planner_service import plan_function
+
+            self.services.job.plan_fn = plan_function(dialog.saved_config.planner)
+        dialog.deleteLater()
+
+    @Slot()
+    def open_calibration(self) -> None:
+        from sorter_gui.widgets import calibration_dialog
+
+        dialog = calibration_dialog.CalibrationDialog(self.services, self)  # type: ignore[attr-defined]
+        dialog.finished.connect(dialog.deleteLater)
+        dialog.open()
+
+    # --- status ---------------------------------------------------------------------------
+
+    @Slot()
+    def update_status(self) -> None:
+        s = self.services
+        arm = s.arm
+        arm_state = (
+            "E-STOP"
+            if arm.estopped
+            else ("alarm " + ",".join(map(str, arm.last_alarms)))
+            if arm.last_alarms
+            else "connected"
+            if arm.connected
+            else "disconnected"
+        )
+        lab = self.status_labels
+        lab["camera"].setText(f"camera {s.camera.fps:4.1f} fps")
+        lab["view"].setText(f"shown {self.view.display_fps:4.1f} fps")
+        lab["detector"].setText(f"detector {1000 * s.detector.last_latency_s:4.0f} ms")
+        lab["arm"].setText(f"arm {arm_state}")
+        lab["arm"].setStyleSheet("color: red; font-weight: bold;" if arm.estopped else "")
+        lab["job"].setText(f"job {s.job.state.value}")
+
+    def stop_timers(self) -> None:
+        self._status_timer.stop()
+        self.view.stop()
+        self.plan_panel.plot.stop()
+        self.job_panel.stop()
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        if self.services.job.running:
+            log.warning("window closed during a job: stopping it")
+            self.services.job.stop()
+        self.stop_timers()
+        super().closeEvent(event)
+
+
+def _task_index(task_id: str) -> int:
+    digits = task_id.rsplit("p", 1)[-1]
+    return int(digits) if digits.isdigit() else 0
+
+
+def _method_label(method: str) -> str:
+    return {"ga": "GA", "ga-nn": "NN-seeded GA"}.get(method, method)
