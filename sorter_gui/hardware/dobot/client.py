@@ -271,11 +271,13 @@ class DobotMagician(Arm):
 
     def set_speed(self, speed_mm_s: float, acceleration_mm_s2: float | None = None) -> None:
         if not (math.isfinite(speed_mm_s) and speed_mm_s > 0):
-            raise ArmError(f"speed must be a positive number of mm/s, got {speed_mm_s}")
+            raise ValueError(f"set_speed: speed_mm_s must be > 0, got {speed_mm_s!r}")
         if acceleration_mm_s2 is not None and not (
             math.isfinite(acceleration_mm_s2) and acceleration_mm_s2 > 0
         ):
-            raise ArmError(f"acceleration must be a positive mm/s², got {acceleration_mm_s2}")
+            raise ValueError(
+                f"set_speed: acceleration_mm_s2 must be > 0, got {acceleration_mm_s2!r}"
+            )
         self._motion = replace(
             self._motion,
             xyz_velocity=speed_mm_s,
@@ -313,7 +315,7 @@ class DobotMagician(Arm):
 
     def dwell(self, seconds: float) -> None:
         if not (math.isfinite(seconds) and seconds >= 0):
-            raise ArmError(f"dwell must be a non-negative number of seconds, got {seconds}")
+            raise ValueError(f"dwell: seconds must be >= 0, got {seconds!r}")
         gen = self._begin()
         self._wait_for(self._queue_wait(seconds, gen), gen)
 
@@ -347,19 +349,26 @@ class DobotMagician(Arm):
         return self._queue_move(target, mode, self._begin())
 
     def wait_for_index(self, index: int) -> None:
-        self._wait_for(index, self._begin())
+        self._wait_for(index, self._require().generation)
 
     def wait_idle(self) -> None:
         """Wait until every queued command has finished."""
         with self._state_lock:
             last = self._pending[-1].index if self._pending else None
         if last is not None:
-            self._wait_for(last, self._begin())
+            self._wait_for(last, self._require().generation)
 
     def _begin(self) -> int:
-        """The e-stop generation an operation starts in; anything it sends or waits for later
-        raises :class:`ArmStopped` once an e-stop has bumped it."""
-        return self._require().generation
+        """Refuse to start while alarms are active; return the e-stop generation the operation
+        starts in (anything it sends or waits for later raises :class:`ArmStopped` once an
+        e-stop has bumped it)."""
+        gen = self._require().generation
+        alarms = self.alarms()
+        if alarms:
+            raise ArmAlarm(
+                f"arm has active alarms: {p.describe_alarms(alarms)}; clear them first", alarms
+            )
+        return gen
 
     def _queue_move(self, target: Pose, mode: MoveMode, gen: int) -> int:
         start = self._queued_pose or self.pose()
