@@ -131,10 +131,14 @@ def evolve(
         n_pairs = (n_children + 1) // 2
         parents = pop[roulette(rng, lengths, 2 * n_pairs)]
         mothers, fathers = parents[0::2], parents[1::2]
-        cross = rng.random(n_pairs) < crossover_p
-        kids_a = np.where(cross[:, None], order_crossover(rng, mothers, fathers), mothers)
-        kids_b = np.where(cross[:, None], order_crossover(rng, fathers, mothers), fathers)
-        children = np.concatenate([kids_a, kids_b])[:n_children]
+        cross = np.nonzero(rng.random(n_pairs) < crossover_p)[0]
+        children = np.concatenate([mothers, fathers])
+        if cross.size:
+            # each crossed pair gives two children: mother x father and father x mother
+            first = np.concatenate([mothers[cross], fathers[cross]])
+            second = np.concatenate([fathers[cross], mothers[cross]])
+            children[np.concatenate([cross, cross + n_pairs])] = order_crossover(rng, first, second)
+        children = children[:n_children]
         swap_mutation(rng, children, mutation_p)
         pop = np.concatenate([elite[None, :], children])
         lengths = np.concatenate([[elite_length], costs.lengths(children)])

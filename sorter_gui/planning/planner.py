@@ -59,7 +59,7 @@ class PlanResult:
 
 def _kicks_for(n: int) -> int:
     # perturbations per polish: enough to fix what the descent misses, bounded for large n
-    return int(np.clip(400 // max(n, 1), 2, 20))
+    return int(np.clip(200 // max(n, 1), 1, 10))
 
 
 def plan(
