@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -22,15 +23,17 @@ class InstanceError(ValueError):
 
 
 def _point(value: Any, where: str) -> Point:
-    if (
-        isinstance(value, (str, bytes, Mapping))
-        or not isinstance(value, Sequence)
-        or len(value) != 2
-    ):
+    values = None
+    if not isinstance(value, (str, bytes, Mapping)):
+        try:
+            values = list(value)
+        except TypeError:
+            values = None
+    if values is None or len(values) != 2:
         raise InstanceError(f"{where}: expected [x, y] (two numbers in mm), got {value!r}")
     out = []
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    for v in values:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, Real) or not math.isfinite(v):
             raise InstanceError(f"{where}: expected [x, y] (two finite numbers), got {value!r}")
         out.append(float(v))
     return (out[0], out[1])

@@ -50,6 +50,12 @@ def test_vectorised_lengths_match_the_definition(layout: str) -> None:
     assert costs.length(pop[3]) == pytest.approx(expected[3])
 
 
+def test_numpy_numbers_are_accepted() -> None:
+    item = PlanItem("n", (np.float32(1.5), np.int64(2)), np.array([3.0, 4.0]))
+    assert item.pick == (1.5, 2.0) and item.drop == (3.0, 4.0)
+    assert all(type(v) is float for v in item.pick + item.drop)
+
+
 def test_json_round_trip() -> None:
     problem = generate_instance(7, seed=2, layout="slots")
     assert problem_from_dict(problem_to_dict(problem)) == problem
