@@ -135,6 +135,7 @@ class DobotEmulator:
         self._moving: tuple[list[Pose], float, float] | None = None  # path, start, duration
         self._silence = (0.0, 0.0)  # monotonic window in which the firmware is quiet
         self._drop_next: list[int | None] = []  # forced reply drops (None: any command)
+        self._lose_next: list[int | None] = []  # requests lost on the way in
         self._executed: list[Executed] = []
         self._received: list[p.Frame] = []
         self._replies_sent = 0
@@ -283,6 +284,12 @@ class DobotEmulator:
         with self._cond:
             self._drop_next.extend([cmd] * count)
 
+    def lose_next_request(self, cmd: int | None = None, count: int = 1) -> None:
+        """Lose the next ``count`` requests of command ``cmd`` on the way in (as if corrupted on
+        the wire): not applied, not answered."""
+        with self._cond:
+            self._lose_next.extend([cmd] * count)
+
     # --- the I/O side ----------------------------------------------------------------
 
     def _serve(self) -> None:
@@ -342,6 +349,12 @@ class DobotEmulator:
     def _handle(self, frame: p.Frame) -> p.Frame | None:
         """Apply one request; return the reply, or None for no reply (unknown or queue full)."""
         with self._cond:
+            lost = next(
+                (i for i, c in enumerate(self._lose_next) if c is None or c == frame.cmd), None
+            )
+            if lost is not None:
+                del self._lose_next[lost]
+                return None
             self._received.append(frame)
             try:
                 cmd = p.Cmd(frame.cmd)

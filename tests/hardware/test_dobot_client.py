@@ -1,0 +1,361 @@
+"""DobotMagician against the emulator over the pty: every command, the startup sequence, safety
+refusals, clear errors, lost replies, stop and emergency stop."""
+
+from __future__ import annotations
+
+import threading
+import time
+from types import SimpleNamespace
+
+import dobot_fixtures
+import pytest
+from dobot_fixtures import TIME_SCALE, SilentPort, make_client, wait_until
+from serial.tools import list_ports
+
+from sorter_gui.hardware.arm import (
+    ArmAlarm,
+    ArmError,
+    ArmLimitError,
+    ArmLimits,
+    ArmStopped,
+    GripperState,
+    MoveMode,
+    PickParams,
+    Pose,
+)
+from sorter_gui.hardware.dobot import DobotEmulator, DobotMagician, Faults, PortLost
+from sorter_gui.hardware.dobot import protocol as p
+from sorter_gui.hardware.dobot.link import auto_detect_port, find_dobot_ports
+
+C = p.Cmd
+emulator = dobot_fixtures.emulator  # the fixtures this module uses
+dobot = dobot_fixtures.dobot
+
+
+def keys(frames: list[p.Frame]) -> list[tuple[int, int]]:
+    return [f.key for f in frames]
+
+
+def test_startup_sequence(emulator: DobotEmulator, dobot: DobotMagician) -> None:
+    assert dobot.info is not None and dobot.info.version == (3, 7, 0)
+    assert keys(emulator.received) == [
+        (C.DEVICE_NAME, 0),
+        (C.DEVICE_SN, 0),
+        (C.DEVICE_VERSION, 0),
+        (C.ALARMS, 1),  # clear alarms
+        (C.QUEUE_STOP, 1),
+        (C.QUEUE_CLEAR, 1),
+        (C.QUEUE_START, 1),
+        (C.HOME_PARAMS, 1),
+        (C.PTP_JOINT_PARAMS, 1),
+        (C.PTP_COORDINATE_PARAMS, 1),
+        (C.PTP_JUMP_PARAMS, 1),
+        (C.PTP_COMMON_PARAMS, 1),
+        (C.GRIPPER, 1),  # pump off while idle
+        (C.QUEUE_CURRENT_INDEX, 0),
+        (C.POSE, 0),
+        (C.WAIT_CMD, 3),  # learns the queued index
+    ]
+    assert emulator.running and emulator.gripper is GripperState.OFF
+
+
+def test_startup_clears_old_alarms_and_queue() -> None:
+    with DobotEmulator(time_scale=TIME_SCALE) as emu:
+        emu.raise_alarm(0x50)
+        with make_client(emu) as arm:
+            assert arm.alarms() == ()
+
+
+def test_reads(emulator: DobotEmulator, dobot: DobotMagician) -> None:
+    assert dobot.pose() == Pose(200.0, 0.0, 50.0, 0.0)
+    assert dobot.joints()[0] == pytest.approx(0.0)
+    assert dobot.alarms() == ()
+    emulator.raise_alarm(0x11)
+    emulator.raise_alarm(0x42)
+    assert dobot.alarms() == (0x11, 0x42)
+    dobot.clear_alarms()
+    assert dobot.alarms() == () and emulator.alarms == ()
+
+
+@pytest.mark.parametrize(
+    ("mode", "ptp_mode"), [(MoveMode.JUMP, 0), (MoveMode.MOVJ, 1), (MoveMode.MOVL, 2)]
+)
+def test_move_modes_reach_the_emulator(
+    emulator: DobotEmulator, dobot: DobotMagician, mode: MoveMode, ptp_mode: int
+) -> None:
+    target = Pose(240.0, -70.0, -30.0, 15.0)
+    dobot.move_to(target, mode)
+    last = emulator.executed[-1]
+    assert last.cmd is C.PTP_CMD and last.mode == ptp_mode and last.status == "done"
+    assert last.target == target and emulator.pose == target
+
+
+def test_home_gripper_dwell_and_speed(emulator: DobotEmulator, dobot: DobotMagician) -> None:
+    dobot.move_to(Pose(250.0, 50.0, 0.0, 0.0))
+    dobot.home()
+    assert emulator.executed[-1].cmd is C.HOME_CMD and emulator.pose == dobot.home_pose
+    for state in (GripperState.CLOSED, GripperState.OPEN, GripperState.OFF):
+        dobot.set_gripper(state)
+        assert emulator.gripper is state and emulator.executed[-1].grip is state
+    dobot.dwell(0.25)
+    assert emulator.executed[-1].wait_ms == 250
+    dobot.set_speed(120.0, 300.0)
+    params = emulator.motion_params
+    assert (params.xyz_velocity, params.xyz_acceleration) == (120.0, 300.0)
+
+
+def test_pick_and_place_is_queued_as_one_cycle(
+    emulator: DobotEmulator, dobot: DobotMagician
+) -> None:
+    before = len(emulator.executed)
+    pick, drop = Pose(230.0, -50.0, -50.0, 170.0), Pose(170.0, 150.0, -20.0, 0.0)
+    params = PickParams(grip_z_mm=-52.0, approach_z_mm=-20.0, drop_z_mm=-15.0, dwell_s=0.2)
+    dobot.pick_and_place(pick, drop, params)
+    cycle = emulator.executed[before:]
+    steps = [(e.cmd, e.mode, e.grip, e.wait_ms) for e in cycle]
+    assert steps == [
+        (C.PTP_CMD, 0, None, None),
+        (C.GRIPPER, None, GripperState.OPEN, None),
+        (C.WAIT_CMD, None, None, 200),
+        (C.PTP_CMD, 2, None, None),
+        (C.GRIPPER, None, GripperState.CLOSED, None),
+        (C.WAIT_CMD, None, None, 200),
+        (C.PTP_CMD, 2, None, None),
+        (C.PTP_CMD, 0, None, None),
+        (C.GRIPPER, None, GripperState.OPEN, None),
+        (C.WAIT_CMD, None, None, 200),
+        (C.GRIPPER, None, GripperState.OFF, None),  # pump off: idle until the next cycle
+    ]
+    above, grasp, _, release = (e.target for e in cycle if e.cmd is C.PTP_CMD)
+    assert above == Pose(230.0, -50.0, -20.0, -10.0)  # 170 deg turned by the 180 symmetry
+    assert grasp == Pose(230.0, -50.0, -52.0, -10.0)
+    assert release == Pose(170.0, 150.0, -15.0, -10.0)
+
+
+def test_refused_targets_send_nothing(emulator: DobotEmulator, dobot: DobotMagician) -> None:
+    sent = len(emulator.received)
+    with pytest.raises(ArmLimitError, match="max_radius_mm 320"):
+        dobot.move_to(Pose(330.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ArmLimitError, match="min_z_mm"):
+        dobot.pick_and_place(
+            Pose(230.0, 0.0, 0.0, 0.0), Pose(200.0, 0.0, 0.0), PickParams(grip_z_mm=-80)
+        )
+    with pytest.raises(ArmLimitError, match="min_radius_mm"):
+        dobot.queue_move(Pose(0.0, 0.0, 0.0))
+    assert len(emulator.received) == sent
+
+
+def test_alarm_from_the_arm_stops_and_clears_the_queue(emulator: DobotEmulator) -> None:
+    # the client allows 400 mm, the arm does not: the firmware raises alarm 0x11
+    arm = make_client(emulator, limits=ArmLimits(max_radius_mm=400.0))
+    with arm:
+        arm.queue_move(Pose(250.0, 0.0, 0.0, 0.0))
+        far = arm.queue_move(Pose(380.0, 0.0, 0.0, 0.0))
+        arm.queue_move(Pose(220.0, 30.0, 0.0, 0.0))
+        with pytest.raises(ArmAlarm, match="0x11") as caught:
+            arm.wait_for_index(far)
+        assert caught.value.alarms == (0x11,)
+        assert emulator.queue_length == 0  # the command after it will not run later
+        with pytest.raises(ArmAlarm, match="clear them first"):
+            arm.move_to(Pose(220.0, 30.0, 0.0, 0.0))
+        arm.clear_alarms()
+        arm.move_to(Pose(220.0, 30.0, 0.0, 0.0))
+        assert emulator.pose == Pose(220.0, 30.0, 0.0, 0.0)
+        assert [e.status for e in emulator.executed if e.cmd is C.PTP_CMD] == [
+            "done",
+            "alarm",
+            "done",
+        ]
+
+
+def test_no_arm_on_the_port() -> None:
+    port = SilentPort()
+    try:
+        arm = DobotMagician(port.path, request_timeout_s=0.1, retries=1)
+        started = time.monotonic()
+        with pytest.raises(ArmError, match="no DOBOT answered on"):
+            arm.connect()
+        assert time.monotonic() - started < 1.0
+        assert not arm.is_connected
+    finally:
+        port.close()
+
+
+def test_port_talking_garbage() -> None:
+    port = SilentPort(garbage=b"\x13\x37hello\xaa\x00")
+    try:
+        with pytest.raises(ArmError, match="talking, but not the DOBOT protocol"):
+            DobotMagician(port.path, request_timeout_s=0.1, retries=1).connect()
+    finally:
+        port.close()
+
+
+def test_missing_port() -> None:
+    with pytest.raises(ArmError, match="cannot open the arm port /dev/no-such-dobot"):
+        DobotMagician("/dev/no-such-dobot").connect()
+
+
+def test_auto_detect_by_usb_ids(monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = [
+        SimpleNamespace(device="/dev/ttyS0", vid=None, pid=None),
+        SimpleNamespace(device="/dev/ttyUSB3", vid=0x1A86, pid=0x7523),
+        SimpleNamespace(device="/dev/ttyACM0", vid=0x2341, pid=0x0043),  # an Arduino
+    ]
+    monkeypatch.setattr(list_ports, "comports", lambda: fake)
+    assert auto_detect_port() == "/dev/ttyUSB3"
+    fake.append(SimpleNamespace(device="/dev/ttyUSB0", vid=0x10C4, pid=0xEA60))
+    assert find_dobot_ports() == ["/dev/ttyUSB0", "/dev/ttyUSB3"]
+    with pytest.raises(ArmError, match="several possible DOBOT ports"):
+        auto_detect_port()
+    monkeypatch.setattr(list_ports, "comports", lambda: fake[:1])
+    with pytest.raises(ArmError, match=r"no DOBOT found.*1A86:7523"):
+        DobotMagician().connect()
+
+
+def test_stray_bytes_before_every_reply_are_skipped() -> None:
+    faults = Faults(stray_bytes=1.0)
+    with DobotEmulator(time_scale=TIME_SCALE, faults=faults) as emu, make_client(emu) as arm:
+        arm.move_to(Pose(250.0, 20.0, 0.0, 0.0))
+        assert arm.pose() == Pose(250.0, 20.0, 0.0, 0.0)
+        assert arm.link.garbage_bytes > 0
+
+
+def test_lost_read_reply_is_retried(emulator: DobotEmulator, dobot: DobotMagician) -> None:
+    emulator.drop_next_reply(C.POSE)
+    before = sum(f.cmd == C.POSE for f in emulator.received)
+    assert dobot.pose() == Pose(200.0, 0.0, 50.0, 0.0)
+    assert sum(f.cmd == C.POSE for f in emulator.received) == before + 2
+
+
+def test_lost_queued_ack_is_not_resent_when_the_command_was_enqueued(
+    emulator: DobotEmulator, dobot: DobotMagician
+) -> None:
+    emulator.drop_next_reply(C.PTP_CMD)
+    dobot.move_to(Pose(260.0, 10.0, 0.0, 0.0))
+    ptps = [f for f in emulator.received if f.cmd == C.PTP_CMD]
+    assert len(ptps) == 1
+    assert [e.target for e in emulator.executed if e.cmd is C.PTP_CMD] == [
+        Pose(260.0, 10.0, 0.0, 0.0)
+    ]
+
+
+def test_queued_command_lost_on_the_way_in_is_sent_again(
+    emulator: DobotEmulator, dobot: DobotMagician
+) -> None:
+    emulator.lose_next_request(C.PTP_CMD)
+    dobot.move_to(Pose(260.0, 10.0, 0.0, 0.0))
+    assert sum(f.cmd == C.PTP_CMD for f in emulator.received) == 1  # the first never arrived
+    assert [e.target for e in emulator.executed if e.cmd is C.PTP_CMD] == [
+        Pose(260.0, 10.0, 0.0, 0.0)
+    ]
+
+
+def test_outstanding_queued_commands_are_bounded(emulator: DobotEmulator) -> None:
+    with make_client(emulator, max_outstanding=6) as arm:
+        for i in range(30):
+            arm.queue_move(Pose(200.0 + (i % 2) * 40, 0.0, 0.0, 0.0), MoveMode.MOVJ)
+        arm.wait_idle()
+    assert emulator.max_queue_length <= 6
+    assert sum(e.cmd is C.PTP_CMD for e in emulator.executed) == 30
+
+
+def test_homing_silence_does_not_fail_the_wait() -> None:
+    # at time scale 0.5 the firmware is quiet for 0.5 s: longer than 3 reads x 0.1 s
+    with DobotEmulator(time_scale=0.5) as emu, make_client(emu, request_timeout_s=0.1) as arm:
+        arm.home()
+        assert arm.pose() == arm.home_pose
+
+
+def test_vanished_port_is_a_clear_error_not_a_hang(
+    emulator: DobotEmulator, dobot: DobotMagician
+) -> None:
+    emulator.vanish()
+    started = time.monotonic()
+    with pytest.raises(PortLost, match="lost the arm port"):
+        dobot.pose()
+    with pytest.raises(ArmError):
+        dobot.move_to(Pose(250.0, 0.0, 0.0, 0.0))
+    assert time.monotonic() - started < 1.0
+
+
+def test_close_switches_the_pump_off(emulator: DobotEmulator, dobot: DobotMagician) -> None:
+    dobot.set_gripper(GripperState.CLOSED)
+    dobot.close()
+    wait_until(lambda: emulator.gripper is GripperState.OFF, 1.0, "the pump to switch off")
+    assert not dobot.is_connected
+
+
+def _slow_moves(arm: DobotMagician) -> list[int]:
+    arm.move_to(Pose(200.0, 0.0, 0.0, 0.0), MoveMode.MOVL)
+    arm.set_speed(10.0)  # 100 mm: 10 s in the arm's time
+    return [
+        arm.queue_move(Pose(300.0, 0.0, 0.0, 0.0), MoveMode.MOVL),
+        arm.queue_move(Pose(200.0, 0.0, 0.0, 0.0), MoveMode.MOVL),
+        arm.queue_move(Pose(300.0, 0.0, 0.0, 0.0), MoveMode.MOVL),
+    ]
+
+
+def test_emergency_stop_during_a_long_move_stops_the_queue(
+    emulator: DobotEmulator, dobot: DobotMagician
+) -> None:
+    indices = _slow_moves(dobot)
+    errors: list[BaseException] = []
+    waiter = threading.Thread(target=lambda: _catch(errors, dobot.wait_for_index, indices[-1]))
+    waiter.start()
+    wait_until(lambda: emulator.pose.x > 210.0, 10 * TIME_SCALE, "the long move to start")
+    dobot.emergency_stop()
+    waiter.join(1.0)
+    assert not waiter.is_alive() and len(errors) == 1 and isinstance(errors[0], ArmStopped)
+    assert dobot.last_estop_write_s is not None and dobot.last_estop_write_s < 0.05
+    assert emulator.queue_length == 0 and not emulator.is_moving
+    stopped = emulator.pose
+    assert 210.0 < stopped.x < 300.0
+    ran = emulator.executed
+    assert ran[-1].status == "aborted" and ran[-1].index == indices[0]
+    time.sleep(20 * TIME_SCALE)  # longer than the remaining moves would take
+    assert emulator.executed == ran and emulator.pose == stopped
+    dobot.set_speed(200.0)
+    dobot.move_to(Pose(250.0, 0.0, 0.0, 0.0))  # restarts the queue
+    assert emulator.pose == Pose(250.0, 0.0, 0.0, 0.0)
+
+
+def test_emergency_stop_does_not_wait_behind_a_blocked_request(emulator: DobotEmulator) -> None:
+    with make_client(emulator, request_timeout_s=1.0) as arm:
+        emulator.drop_next_reply(C.POSE, count=3)  # the reader waits 3 x 1 s for nothing
+        errors: list[BaseException] = []
+        reader = threading.Thread(target=lambda: _catch(errors, arm.pose))
+        reader.start()
+        wait_until(lambda: emulator.replies_dropped >= 1, 1.0, "the read to be in flight")
+        started = time.monotonic()
+        arm.emergency_stop()
+        took = time.monotonic() - started
+        reader.join(1.0)
+    assert arm.last_estop_write_s is not None and arm.last_estop_write_s < 0.05
+    assert took < 0.5
+    assert isinstance(errors[0], ArmStopped)
+    assert (C.QUEUE_FORCE_STOP, 1) in keys(emulator.received)
+
+
+def test_stop_finishes_the_current_move_and_drops_the_rest(
+    emulator: DobotEmulator, dobot: DobotMagician
+) -> None:
+    dobot.move_to(Pose(200.0, 0.0, 0.0, 0.0), MoveMode.MOVL)
+    dobot.set_speed(50.0)
+    first = dobot.queue_move(Pose(260.0, 0.0, 0.0, 0.0), MoveMode.MOVL)
+    last = dobot.queue_move(Pose(200.0, 80.0, 0.0, 0.0), MoveMode.MOVL)
+    wait_until(lambda: emulator.is_moving, 1.0, "the first move to start")
+    dobot.stop()
+    dobot.wait_for_index(first)
+    with pytest.raises(ArmStopped, match="stopped before"):
+        dobot.wait_for_index(last)
+    assert emulator.pose == Pose(260.0, 0.0, 0.0, 0.0)
+    assert [e.status for e in emulator.executed if e.cmd is C.PTP_CMD][-1] == "done"
+    dobot.set_speed(200.0)
+    dobot.move_to(Pose(220.0, 0.0, 0.0, 0.0))
+
+
+def _catch(errors: list[BaseException], call, *args) -> None:  # type: ignore[no-untyped-def]
+    try:
+        call(*args)
+    except BaseException as exc:
+        errors.append(exc)
