@@ -156,7 +156,7 @@ def load_app_config(path: str | Path) -> AppConfig:
 
 def resolve_paths(config: AppConfig, base: Path) -> AppConfig:
     def fix(p: Path | None) -> Path | None:
-        return None if p is None or p.is_absolute() else base / p
+        return p if p is None or p.is_absolute() else base / p
 
     return config.model_copy(
         update={
