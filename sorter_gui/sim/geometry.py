@@ -137,11 +137,10 @@ class CameraGeometry:
         if not self.mount.has_distortion or len(pts) == 0:
             return pts.copy()
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
-        out = cv2.undistortPointsIter(
+        out = cv2.undistortPoints(
             pts.reshape(-1, 1, 2),
             self.camera_matrix,
             self.dist_coeffs,
-            R=None,
             P=self.camera_matrix,
             criteria=criteria,
         )

@@ -244,22 +244,27 @@ def add_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.n
 class NoiseBank:
     """A few precomputed sensor-noise fields, cycled per frame (live frames stay cheap)."""
 
-    def __init__(self, width: int, height: int, sigma: float, seed: int = 0, count: int = 4):
-        rng = np.random.default_rng(seed)
+    # one field a little larger than the frame; each frame uses it at another offset
+    _PAD = 7
+
+    def __init__(self, width: int, height: int, sigma: float, seed: int = 0) -> None:
         self.sigma = sigma
-        self._pos: list[np.ndarray] = []
-        self._neg: list[np.ndarray] = []
+        self.width, self.height = width, height
+        self._pos: np.ndarray | None = None
+        self._neg: np.ndarray | None = None
         if sigma <= 0:
             return
-        for _ in range(count):
-            n = np.round(rng.normal(0.0, sigma, (height, width, 3)))
-            self._pos.append(np.clip(n, 0, 255).astype(np.uint8))
-            self._neg.append(np.clip(-n, 0, 255).astype(np.uint8))
+        rng = np.random.default_rng(seed)
+        shape = (height + self._PAD, width + self._PAD, 3)
+        n = np.round(rng.standard_normal(shape, dtype=np.float32) * sigma)
+        self._pos = np.clip(n, 0, 255).astype(np.uint8)
+        self._neg = np.clip(-n, 0, 255).astype(np.uint8)
 
     def apply(self, image: np.ndarray, index: int) -> np.ndarray:
-        if not self._pos:
+        if self._pos is None or self._neg is None:
             return image
-        k = index % len(self._pos)
-        cv2.add(image, self._pos[k], dst=image)
-        cv2.subtract(image, self._neg[k], dst=image)
+        dx, dy = (index * 3) % self._PAD, (index * 5) % self._PAD
+        h, w = image.shape[:2]
+        cv2.add(image, self._pos[dy : dy + h, dx : dx + w], dst=image)
+        cv2.subtract(image, self._neg[dy : dy + h, dx : dx + w], dst=image)
         return image

@@ -223,15 +223,36 @@ def _fill(image: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int], opac
 
 
 def _draw_marker(image: np.ndarray, uv: tuple[float, float], geometry: CameraGeometry, tool: Pose):
-    """A white disc with two black opposite quadrants: its saddle point is the tool tip."""
+    """A white disc with two black opposite quadrants: its saddle point is the tool tip.
+
+    Drawn analytically with 4x4 supersampling (cv2's filled sectors are off by up to half a
+    pixel, too much for a calibration target)."""
     k = geometry.scale_px_per_mm
     r = TOOL_MARKER_RADIUS_MM * k
-    c = (round(uv[0] * _ONE), round(uv[1] * _ONE))
-    cv2.circle(image, c, round((r + 0.25 * r) * _ONE), (255, 255, 255), -1, cv2.LINE_AA, _SHIFT)
+    outer = 1.25 * r
+    h, w = image.shape[:2]
+    x0, y0 = max(math.floor(uv[0] - outer) - 1, 0), max(math.floor(uv[1] - outer) - 1, 0)
+    x1, y1 = min(math.ceil(uv[0] + outer) + 2, w), min(math.ceil(uv[1] + outer) + 2, h)
+    if x1 <= x0 or y1 <= y0:
+        return
     d = geometry.local_affine(tool.x, tool.y) @ np.array(
         [math.cos(math.radians(tool.r)), math.sin(math.radians(tool.r))]
     )
-    rot = math.degrees(math.atan2(d[1], d[0]))  # cv2 angles are clockwise on screen
-    axes = (round(r * _ONE), round(r * _ONE))
-    for start in (0, 180):
-        cv2.ellipse(image, c, axes, rot, start, start + 90, (0, 0, 0), -1, cv2.LINE_AA, _SHIFT)
+    e1 = d / np.linalg.norm(d)
+    n = 4
+    sub = (np.arange(n) + 0.5) / n - 0.5
+    xs = (np.arange(x0, x1)[:, None] + sub[None, :]).ravel() - uv[0]
+    ys = (np.arange(y0, y1)[:, None] + sub[None, :]).ravel() - uv[1]
+    dx, dy = xs[None, :], ys[:, None]
+    along = dx * e1[0] + dy * e1[1]
+    across = -dx * e1[1] + dy * e1[0]
+    rr = dx * dx + dy * dy
+    black = (rr <= r * r) & (along * across > 0)
+    inside = rr <= outer * outer
+    shape = (y1 - y0, n, x1 - x0, n)
+    cover = inside.reshape(shape).mean(axis=(1, 3))
+    dark = black.reshape(shape).mean(axis=(1, 3))
+    roi = image[y0:y1, x0:x1].astype(np.float32)
+    white = cover - dark
+    out = roi * (1.0 - cover)[..., None] + 255.0 * white[..., None]
+    image[y0:y1, x0:x1] = np.clip(out, 0, 255).astype(np.uint8)

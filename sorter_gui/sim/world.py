@@ -95,6 +95,9 @@ def _rect_corners(part: SimPart, grow: float) -> np.ndarray:
 
 def rectangles_overlap(a: SimPart, b: SimPart, gap_mm: float = 0.0) -> bool:
     """Whether the two parts' footprints, each grown by ``gap_mm / 2``, intersect (SAT test)."""
+    reach = (math.hypot(a.length_mm, a.width_mm) + math.hypot(b.length_mm, b.width_mm)) / 2
+    if math.hypot(a.x_mm - b.x_mm, a.y_mm - b.y_mm) > reach + gap_mm:
+        return False
     pa, pb = _rect_corners(a, gap_mm / 2), _rect_corners(b, gap_mm / 2)
     for poly in (pa, pb):
         for i in range(2):

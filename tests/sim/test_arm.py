@@ -1,0 +1,208 @@
+"""SimArm: grasp tolerance, limits before motion, e-stop, a whole sorting pass."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from sorter_gui.hardware.arm import (
+    ArmAlarm,
+    ArmError,
+    ArmLimitError,
+    ArmStopped,
+    GripperState,
+    MoveMode,
+    Pose,
+    PickParams,
+    gripper_r_for_part,
+)
+from sorter_gui.sim import SimArm, SimCamera, SimPart, SimWorld, make_scene
+from sorter_gui.vision.detection import CATEGORIES
+
+FAST = 0.005
+
+
+def _one_part_world(angle: float = 30.0, offset_deg: float = 0.0) -> tuple[SimWorld, SimPart]:
+    part = SimPart("p0", 2, 220.0, 10.0, angle, 14.0, 3.0, 3.0, style_seed=1)
+    world = SimWorld(gripper_offset_deg=offset_deg)
+    world.add_part(part)
+    return world, part
+
+
+def _arm(world: SimWorld, **kw) -> SimArm:
+    arm = SimArm(world, time_scale=kw.pop("time_scale", FAST), **kw)
+    arm.connect()
+    return arm
+
+
+def _grip(arm: SimArm, x: float, y: float, r: float, z: float = -50.0) -> None:
+    r = arm.limits.fit_rotation(Pose(x, y, z, r)).r  # the jaws are symmetric: r or r ± 180
+    arm.move_to(Pose(x, y, -20.0, r), MoveMode.JUMP)
+    arm.set_gripper(GripperState.OPEN)
+    arm.move_to(Pose(x, y, z, r), MoveMode.MOVL)
+    arm.set_gripper(GripperState.CLOSED)
+
+
+@pytest.mark.parametrize("offset", [0.0, 90.0])
+def test_right_angle_and_place_picks(offset: float) -> None:
+    world, part = _one_part_world(30.0, offset)
+    arm = _arm(world)
+    _grip(arm, part.x_mm + 1.5, part.y_mm - 1.0, gripper_r_for_part(part.angle_deg + 190, offset))
+    assert world.held == part and world.parts == ()
+
+
+def test_wrong_angle_misses_and_leaves_the_part() -> None:
+    world, part = _one_part_world(30.0)
+    arm = _arm(world, angle_tolerance_deg=15.0)
+    _grip(arm, part.x_mm, part.y_mm, gripper_r_for_part(part.angle_deg + 40.0))
+    assert world.held is None and len(world.parts) == 1
+    left = world.parts[0]
+    assert left.id == part.id and abs(left.x_mm - part.x_mm) < 2.5  # at most nudged
+    assert "deg off" in arm.last_grasp.reason and world.misses == 1
+
+
+def test_wrong_place_misses() -> None:
+    world, part = _one_part_world(0.0)
+    arm = _arm(world, position_tolerance_mm=3.0)
+    _grip(arm, part.x_mm + 5.0, part.y_mm, gripper_r_for_part(part.angle_deg))
+    assert world.held is None and len(world.parts) == 1
+    assert "mm from its centre" in arm.last_grasp.reason
+
+
+def test_closing_above_the_table_misses() -> None:
+    world, part = _one_part_world(0.0)
+    arm = _arm(world)
+    _grip(arm, part.x_mm, part.y_mm, gripper_r_for_part(part.angle_deg), z=-30.0)
+    assert world.held is None and world.parts == (part,)  # not even touched
+
+
+def test_limits_are_refused_before_any_motion() -> None:
+    world, _ = _one_part_world()
+    arm = _arm(world)
+    start = arm.pose()
+    version = world.version
+    for bad in (
+        Pose(100.0, 0.0, 0.0),  # inside min radius
+        Pose(330.0, 0.0, 0.0),  # beyond max radius
+        Pose(220.0, 0.0, -90.0),  # below min z
+        Pose(220.0, 0.0, 0.0, 170.0),  # j4 out of range
+        Pose(float("nan"), 0.0, 0.0),
+    ):
+        with pytest.raises(ArmLimitError):
+            arm.move_to(bad)
+        assert arm.pose() == start and world.version == version and arm.moves == 0
+    # a pick whose drop is out of reach never starts either
+    with pytest.raises(ArmLimitError):
+        arm.pick_and_place(Pose(220.0, 10.0, -50.0, 0.0), Pose(400.0, 0.0, -20.0))
+    assert arm.pose() == start and arm.moves == 0
+
+
+def test_jump_travel_takes_the_configured_time() -> None:
+    world, _ = _one_part_world()
+    arm = _arm(world, time_scale=0.05, speed_mm_s=200.0, jump_height_mm=20.0)
+    a, b = arm.pose(), Pose(250.0, 60.0, -20.0, 10.0)
+    expected = arm.motion_time(a, b)
+    assert expected > 0.05
+    t0 = time.monotonic()
+    arm.move_to(b)
+    took = time.monotonic() - t0
+    assert expected * 0.9 <= took <= expected + 0.2
+    assert arm.pose() == b
+
+
+def test_emergency_stop_interrupts_a_move_promptly() -> None:
+    world, _ = _one_part_world()
+    arm = _arm(world, time_scale=1.0, speed_mm_s=50.0)
+    target = Pose(250.0, 100.0, -20.0, 0.0)
+    duration = arm.motion_time(arm.pose(), target)
+    assert duration > 3.0
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def move() -> None:
+        try:
+            arm.move_to(target)
+        except BaseException as exc:
+            errors.append(exc)
+        done.set()
+
+    t = threading.Thread(target=move)
+    t.start()
+    # wait until the arm is visibly on its way (it starts by lifting)
+    deadline = time.monotonic() + duration
+    while arm.pose().z <= 30.0 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    stopped_at = time.monotonic()
+    arm.emergency_stop()
+    assert done.wait(0.25), "the move did not stop within 0.25 s of the e-stop"
+    reaction = time.monotonic() - stopped_at
+    t.join(1.0)
+    assert isinstance(errors[0], ArmStopped) and reaction < 0.25
+    assert arm.pose() != target  # stopped part-way
+    arm.time_scale = FAST
+    arm.move_to(Pose(220.0, 0.0, 0.0, 0.0), MoveMode.MOVL)  # and it moves again afterwards
+    assert arm.pose() == Pose(220.0, 0.0, 0.0, 0.0)
+
+
+def test_emergency_stop_interrupts_a_dwell() -> None:
+    world, _ = _one_part_world()
+    arm = _arm(world, time_scale=1.0)
+    threading.Timer(0.05, arm.emergency_stop).start()
+    t0 = time.monotonic()
+    with pytest.raises(ArmStopped):
+        arm.dwell(5.0)
+    assert time.monotonic() - t0 < 1.0
+
+
+def test_alarms_block_motion_until_cleared_and_disconnected_refuses() -> None:
+    world, _ = _one_part_world()
+    arm = _arm(world)
+    arm.raise_alarm(7)
+    assert arm.alarms() == (7,)
+    with pytest.raises(ArmAlarm):
+        arm.move_to(Pose(220.0, 0.0, 0.0))
+    arm.clear_alarms()
+    arm.move_to(Pose(220.0, 0.0, 0.0))
+    arm.close()
+    with pytest.raises(ArmError, match="not connected"):
+        arm.move_to(Pose(220.0, 0.0, 0.0))
+
+
+def test_release_over_a_bin_counts_it_elsewhere_drops_it() -> None:
+    world, part = _one_part_world(0.0)
+    arm = _arm(world)
+    _grip(arm, part.x_mm, part.y_mm, gripper_r_for_part(part.angle_deg))
+    arm.move_to(Pose(230.0, -20.0, -20.0, 0.0))
+    arm.set_gripper(GripperState.OPEN)
+    assert world.parts[0].center == pytest.approx((230.0, -20.0))
+    _grip(arm, 230.0, -20.0, gripper_r_for_part(world.parts[0].angle_deg))
+    bx, by, bz = world.bins["inductance"]
+    arm.move_to(Pose(bx, by, bz, 0.0))
+    arm.set_gripper(GripperState.OPEN)
+    assert world.parts == () and world.bin_counts["inductance"] == 1
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_sorting_pass_with_the_camera_mapping_empties_the_table(seed: int) -> None:
+    """Ground-truth boxes → the camera's mapping → Arm.pick_and_place: every part binned."""
+    world = SimWorld(make_scene(seed, 12))
+    camera = SimCamera(world, 1280, 1024, fps=None)
+    arm = _arm(world)
+    mapping = camera.mapping()
+    labels = camera.annotations()
+    counts = {name: 0 for name in CATEGORIES}
+    for lab in labels:
+        x, y, w, h = lab.bbox_xywh
+        u, v = x + w / 2 - 0.5, y + h / 2 - 0.5
+        px, py = mapping.pixel_to_table([[u, v]])[0]
+        nominal = 45.0 * lab.direction  # what a four-class detector reports
+        r = mapping.gripper_angle(u, v, nominal)
+        drop = world.bins[CATEGORIES[lab.category]]
+        arm.pick_and_place(Pose(px, py, -50.0, r), Pose(*drop, 0.0), PickParams(dwell_s=0.3))
+        counts[CATEGORIES[lab.category]] += 1
+    assert world.parts == ()
+    assert world.bin_counts == counts and world.misses == 0
+    for name, parts in world.bin_contents.items():
+        assert all(p.category_name == name for p in parts)
