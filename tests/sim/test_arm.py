@@ -14,8 +14,8 @@ from sorter_gui.hardware.arm import (
     ArmStopped,
     GripperState,
     MoveMode,
-    Pose,
     PickParams,
+    Pose,
     gripper_r_for_part,
 )
 from sorter_gui.sim import SimArm, SimCamera, SimPart, SimWorld, make_scene

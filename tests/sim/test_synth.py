@@ -31,7 +31,7 @@ def test_any_resolution(width: int, height: int) -> None:
     assert labels
     for lab in labels:
         x, y, w, h = lab.bbox_xywh
-        assert 0 <= x and 0 <= y and x + w <= width and y + h <= height
+        assert x >= 0 and y >= 0 and x + w <= width and y + h <= height
 
 
 def _diff_box(with_part: np.ndarray, without: np.ndarray) -> tuple[float, float, float, float]:
@@ -117,7 +117,7 @@ def test_part_sizes_at_default_resolution() -> None:
         for lab in synth_sample(seed, parts=8, **CLEAN)[1]:
             _, _, w, h = lab.bbox_xywh
             lengths.append(max(w, h) if lab.direction in (0, 2) else math.hypot(w, h) / 1.2)
-    assert 38 <= min(lengths) and max(lengths) <= 130
+    assert min(lengths) >= 38 and max(lengths) <= 130
 
 
 def test_bad_options_are_named() -> None:
