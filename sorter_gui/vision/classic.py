@@ -1,0 +1,280 @@
+"""The classical baseline: OpenCV only, no learning.
+
+1. Background model: a wide median of the image (at 1/4 of the working size), so lighting
+   gradients, paper, foam and mats drop out while parts (narrower than half the kernel) stay.
+2. Foreground: the colour distance (CIE Lab, lightness down-weighted because shading and wood
+   grain change mostly lightness) to that background, thresholded at a level set from the
+   image's own spread of distances; rows/columns that are foreground almost end to end are a
+   cutting mat's grid lines and are cleared.
+3. Contours → minimum-area rectangle: its long side gives the continuous angle and so the
+   direction class; the axis-aligned extent of the contour is the box.
+4. Category by simple features: width across the long axis (a drum coil is twice as wide as
+   the axial parts) and the hue of the saturated body pixels (an inductor is green or blue,
+   a Zener diode orange glass or black).
+
+Parts that touch merge into one region and are reported as one; that is the baseline's known
+weakness, which DiffDDet does not share.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sorter_gui.vision.detection import Detection, Detector, direction_of_angle
+
+log = logging.getLogger(__name__)
+
+STABILIVOLT, DRCODE, INDUCTANCE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class ClassicParams:
+    """Tuning, in pixels of a 1280-pixel-wide image (scaled to the actual width)."""
+
+    work_width: int = 640  # images are processed at this width (or their own, if smaller)
+    background_width: int = 160  # the background model's width (px)
+    background_kernel: int = 21  # its median kernel (odd)
+    lightness_weight: float = 0.3
+    min_threshold: float = 7.0  # Lab units
+    spread_factor: float = 4.0  # threshold = median + factor x robust sigma of the distance
+    hysteresis: float = 1.0  # weak threshold as a fraction of the strong one
+    grid_fraction: float = 0.3  # a row / column more foreground than this is a grid line
+    min_area_px: float = 120.0  # at 1280 wide
+    min_length_px: float = 24.0
+    max_length_px: float = 190.0
+    drcode_min_width_px: float = 22.0
+    split_erosion_px: float = 10.0  # most erosion (1280-wide px) tried to separate bodies
+    split_min_core_px: float = 60.0  # smallest core area (1280-wide px²) that counts as a part
+    split_min_length_px: float = 50.0  # every piece of a split must be at least this long
+    saturation_min: int = 70
+    colour_min_strength: float = 2.5  # only pixels this far from the background give colour
+
+
+class ClassicDetector(Detector):
+    """Background difference → contours → ``minAreaRect`` → colour/shape rules."""
+
+    name = "classic"
+
+    def __init__(self, score_threshold: float = 0.0, params: ClassicParams | None = None) -> None:
+        self.score_threshold = float(score_threshold)
+        self.params = params or ClassicParams()
+
+    # ------------------------------------------------------------------ steps
+    def foreground(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """(mask uint8 0/255, distance float32, working scale) for a BGR image."""
+        p = self.params
+        h, w = image.shape[:2]
+        scale = min(1.0, p.work_width / w)
+        small = (
+            cv2.resize(image, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
+            if scale < 1.0
+            else image
+        )
+        sh, sw = small.shape[:2]
+        lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB)
+        # the background is modelled at 1/8 of a 1280-wide image's size, whatever the input
+        bscale = p.background_width / sw
+        tiny = cv2.resize(
+            lab,
+            (max(8, round(sw * bscale)), max(8, round(sh * bscale))),
+            interpolation=cv2.INTER_AREA,
+        )
+        k = p.background_kernel | 1
+        k = min(k, (min(tiny.shape[:2]) // 2) * 2 - 1) if min(tiny.shape[:2]) < k else k
+        bg_tiny = cv2.medianBlur(tiny, max(3, k))
+        bg = cv2.resize(bg_tiny, (sw, sh), interpolation=cv2.INTER_LINEAR)
+        diff = lab.astype(np.float32) - bg.astype(np.float32)
+        diff[..., 0] *= p.lightness_weight
+        dist = np.sqrt(np.sum(diff * diff, axis=2))
+        med = float(np.median(dist))
+        mad = float(np.median(np.abs(dist - med))) * 1.4826
+        threshold = max(p.min_threshold, med + p.spread_factor * mad)
+        strong = (dist > threshold).astype(np.uint8)
+        weak = (dist > threshold * p.hysteresis).astype(np.uint8)
+        for m in (strong, weak):
+            m[m.mean(axis=1) > p.grid_fraction, :] = 0
+            m[:, m.mean(axis=0) > p.grid_fraction] = 0
+        # hysteresis: keep the weak pixels connected to strong ones (thin leads, soft edges)
+        count, labels = cv2.connectedComponents(weak, connectivity=8)
+        keep = np.zeros(count, bool)
+        keep[np.unique(labels[strong > 0])] = True
+        keep[0] = False
+        mask = keep[labels].astype(np.uint8)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+        return mask * 255, dist / max(threshold, 1e-6), scale
+
+    def detect(self, image: np.ndarray) -> list[Detection]:
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise ValueError(f"ClassicDetector: expected (H, W, 3) uint8 BGR, got {image.shape}")
+        p = self.params
+        h, w = image.shape[:2]
+        mask, strength, scale = self.foreground(image)
+        res = w / 1280.0  # image-size factor for the pixel thresholds
+        px = scale * res  # from "1280-wide pixels" to working pixels
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        small = (
+            cv2.resize(image, (mask.shape[1], mask.shape[0]), interpolation=cv2.INTER_AREA)
+            if scale < 1.0
+            else image
+        )
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+        detections = []
+        for contour in contours:
+            if cv2.contourArea(contour) < p.min_area_px * px * px:
+                continue
+            for part, (ox, oy), crop in self._split(small, mask, contour, px):
+                detection = self._describe(part, crop, hsv, strength, (ox, oy), px, scale, (w, h))
+                if detection is not None and detection.score >= self.score_threshold:
+                    detections.append(detection)
+        detections.sort(key=lambda d: -d.score)
+        return detections
+
+    def _split(
+        self, small: np.ndarray, mask: np.ndarray, contour: np.ndarray, px: float
+    ) -> list[tuple[np.ndarray, tuple[int, int], np.ndarray]]:
+        """One region → its parts: [(part contour in crop coordinates, crop origin, crop mask)].
+
+        Eroding a region removes the thin leads and opens the seams between touching bodies;
+        if that leaves several sizeable cores, a watershed from those cores splits the region.
+        """
+        p = self.params
+        x, y, bw, bh = cv2.boundingRect(contour)
+        pad = 3
+        x0, y0 = max(0, x - pad), max(0, y - pad)
+        x1, y1 = min(mask.shape[1], x + bw + pad), min(mask.shape[0], y + bh + pad)
+        region = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(region, [contour], -1, 255, -1, offset=(-x0, -y0))
+        region &= mask[y0:y1, x0:x1]
+        parts: list[np.ndarray] = []
+        kernel = np.ones((3, 3), np.uint8)
+        cores = region
+        for _ in range(max(1, round(p.split_erosion_px * px))):
+            cores = cv2.erode(cores, kernel)
+            count, labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=8)
+            big = [
+                i
+                for i in range(1, count)
+                if stats[i, cv2.CC_STAT_AREA] >= p.split_min_core_px * px * px
+            ]
+            if not big:
+                break
+            if len(big) >= 2:
+                parts = self._watershed(small[y0:y1, x0:x1], region, labels, big, px)
+                if parts:
+                    break
+        if not parts:
+            found, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            parts = [max(found, key=cv2.contourArea)] if found else []
+        return [(c, (x0, y0), region) for c in parts]
+
+    def _watershed(
+        self, crop: np.ndarray, region: np.ndarray, labels: np.ndarray, cores: list[int], px: float
+    ) -> list[np.ndarray]:
+        """Grow the cores back over the region; [] unless every piece is part-sized."""
+        markers = np.zeros(region.shape, np.int32)
+        markers[region == 0] = 1
+        for n, i in enumerate(cores, start=2):
+            markers[labels == i] = n
+        cv2.watershed(np.ascontiguousarray(crop), markers)
+        pieces = []
+        for n in range(2, len(cores) + 2):
+            piece = ((markers == n) & (region > 0)).astype(np.uint8) * 255
+            found, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            if not found:
+                return []
+            best = max(found, key=cv2.contourArea)
+            if max(cv2.minAreaRect(best)[1]) < self.params.split_min_length_px * px:
+                return []
+            pieces.append(best)
+        return pieces
+
+    def _describe(
+        self,
+        contour: np.ndarray,
+        crop: np.ndarray,
+        hsv: np.ndarray,
+        strength: np.ndarray,
+        origin: tuple[int, int],
+        px: float,
+        scale: float,
+        size: tuple[int, int],
+    ) -> Detection | None:
+        """Features of one part contour (crop coordinates) → a Detection, or None."""
+        p = self.params
+        area = cv2.contourArea(contour)
+        if area < p.min_area_px * px * px:
+            return None
+        (_, _), (rw, rh), _ = cv2.minAreaRect(contour)
+        length, width = max(rw, rh), min(rw, rh)
+        if length < p.min_length_px * px or length > p.max_length_px * px * 1.6:
+            return None
+        angle = _long_axis_angle(contour)
+        x, y, bw, bh = cv2.boundingRect(contour)
+        ox, oy = origin
+        region = np.zeros(crop.shape, np.uint8)
+        cv2.drawContours(region, [contour], -1, 255, -1)
+        region &= crop
+        ch, cw = crop.shape
+        local_strength = strength[oy : oy + ch, ox : ox + cw]
+        body = region & (local_strength > p.colour_min_strength).astype(np.uint8) * 255
+        category, colour_conf = self._category(
+            hsv[oy : oy + ch, ox : ox + cw], body if body.any() else region, width / px
+        )
+        fill = area / max(rw * rh, 1e-6)
+        elong = length / max(width, 1e-6)
+        inside = local_strength[region > 0]
+        mean_strength = float(np.mean(inside)) if inside.size else 0.0
+        score = _score(length / px, elong, fill, mean_strength, colour_conf, p)
+        w, h = size
+        box = (
+            max(0.0, (ox + x) / scale),
+            max(0.0, (oy + y) / scale),
+            min(float(w), (ox + x + bw) / scale),
+            min(float(h), (oy + y + bh) / scale),
+        )
+        return Detection(box, category, direction_of_angle(angle), round(score, 4), angle)
+
+    def _category(self, hsv: np.ndarray, region: np.ndarray, width_px: float) -> tuple[int, float]:
+        """(category, confidence 0..1) from the width (1280-wide pixels) and body hue."""
+        p = self.params
+        pix = hsv[region > 0]
+        sat = pix[pix[:, 1] >= p.saturation_min]
+        green_blue = (
+            float(np.mean((sat[:, 0] >= 35) & (sat[:, 0] <= 130))) if len(sat) >= 4 else 0.0
+        )  # OpenCV hue 0..179
+        if green_blue >= 0.4:
+            return INDUCTANCE, green_blue
+        if width_px >= p.drcode_min_width_px:
+            return DRCODE, min(1.0, 0.5 + (width_px - p.drcode_min_width_px) / 10.0)
+        return STABILIVOLT, 1.0 - green_blue
+
+
+def _long_axis_angle(contour: np.ndarray) -> float:
+    """Image angle (deg CCW on screen, [0, 180)) of the minimum-area rectangle's long side."""
+    pts = cv2.boxPoints(cv2.minAreaRect(contour))
+    e1, e2 = pts[1] - pts[0], pts[2] - pts[1]
+    edge = e1 if np.hypot(*e1) >= np.hypot(*e2) else e2
+    return math.degrees(math.atan2(-float(edge[1]), float(edge[0]))) % 180.0
+
+
+def _score(
+    length: float, elong: float, fill: float, strength: float, colour: float, p: ClassicParams
+) -> float:
+    """How much a region looks like one part (0..1): size in range, elongated, solid, distinct
+    from the background, a clear colour."""
+    size = 1.0 if p.min_length_px * 1.5 <= length <= p.max_length_px else 0.6
+    shape = min(1.0, elong / 2.5)
+    solid = min(1.0, fill / 0.5)
+    contrast = min(1.0, strength / 3.0)
+    return float(
+        size
+        * (0.35 + 0.65 * shape)
+        * (0.5 + 0.5 * solid)
+        * (0.5 + 0.5 * contrast)
+        * (0.6 + 0.4 * colour)
+    )
