@@ -121,3 +121,19 @@ def test_parameter_layouts() -> None:
     assert p.unpack_version(bytes([3, 7, 0, 1])) == (3, 7, 0, 1)
     with pytest.raises(p.ProtocolError):
         p.queue_control(p.Cmd.POSE)
+
+
+def test_a_corrupted_length_byte_does_not_swallow_the_frames_behind_it() -> None:
+    parser = p.FrameParser()
+    bogus = bytearray(p.get(p.Cmd.POSE).encode())
+    bogus[2] = 0x90  # claims 144 bytes follow
+    assert parser.feed(bytes(bogus)) == []  # could still be a long frame arriving
+    assert parser.feed(p.get(p.Cmd.ALARMS).encode()) == [p.get(p.Cmd.ALARMS)]
+    assert parser.discarded == len(bogus)
+
+
+def test_discard_partial_drops_an_incomplete_frame() -> None:
+    parser = p.FrameParser()
+    assert parser.feed(p.get(p.Cmd.POSE).encode()[:4]) == []
+    assert parser.discard_partial() == 4
+    assert parser.feed(p.get(p.Cmd.POSE).encode()) == [p.get(p.Cmd.POSE)]

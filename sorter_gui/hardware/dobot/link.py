@@ -230,6 +230,10 @@ class SerialLink:
             for stale in self._parser.feed(data):
                 self.stray_frames += 1
                 log.debug("late or stray frame %s discarded", stale)
+        # whatever is still held is the start of an old reply or a corrupted length byte
+        dropped = self._parser.discard_partial()
+        if dropped:
+            log.debug("%d bytes of an incomplete frame discarded", dropped)
 
     def _write(self, ser: serial.Serial, data: bytes, generation: int | None) -> None:
         with self._write_lock:

@@ -201,9 +201,29 @@ class FrameParser:
     def reset(self) -> None:
         self._buffer.clear()
 
+    def discard_partial(self) -> int:
+        """Throw away an incomplete frame held back (e.g. one whose length byte was corrupted
+        and that would otherwise swallow the frames after it); returns the bytes dropped."""
+        count = len(self._buffer)
+        self._drop(count)
+        return count
+
     def _drop(self, count: int) -> None:
         del self._buffer[:count]
         self.discarded += count
+
+    def _complete_frame_after(self, offset: int) -> int | None:
+        buf = self._buffer
+        position = buf.find(HEADER, offset)
+        while position >= 0:
+            if position + 3 <= len(buf):
+                length = buf[position + 2]
+                end = position + 3 + length + 1
+                complete = MIN_LEN <= length <= MAX_LEN and end <= len(buf)
+                if complete and (sum(buf[position + 3 : end - 1]) + buf[end - 1]) & 0xFF == 0:
+                    return position
+            position = buf.find(HEADER, position + 1)
+        return None
 
     def _drain(self) -> Iterator[Frame]:
         buf = self._buffer
@@ -224,7 +244,13 @@ class FrameParser:
                 continue
             end = 3 + length + 1
             if len(buf) < end:
-                return
+                # incomplete: but if a complete valid frame already follows inside the bytes this
+                # one claims, its length byte was corrupted; skip to that frame
+                later = self._complete_frame_after(1)
+                if later is None:
+                    return
+                self._drop(later)
+                continue
             payload = bytes(buf[3 : 3 + length])
             if (sum(payload) + buf[end - 1]) & 0xFF:
                 self.bad_checksums += 1
