@@ -16,10 +16,13 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.special import ndtri
 
 from sorter_gui.sim.looks import PartLook, draw_canonical
 
 BACKGROUNDS: tuple[str, ...] = ("mat", "wood", "paper", "foam")
+# the normal distribution's quantiles at 256 levels: uniform bytes → Gaussian noise, cheaply
+_NORMAL_LUT = ndtri((np.arange(256) + 0.5) / 256).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -148,50 +151,75 @@ def _low_freq(rng: np.random.Generator, w: int, h: int, cell: int) -> np.ndarray
     return big[cell : cell + h, cell : cell + w]
 
 
+def _gain(image: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """Multiply a uint8 BGR image by a float32 (H, W) field, saturating."""
+    return cv2.multiply(image, cv2.merge([gain, gain, gain]), dtype=cv2.CV_8U)
+
+
+def _speckle(rng: np.random.Generator, w: int, h: int, sigma: float) -> np.ndarray:
+    """Grey (H, W, 3) float32 noise of ``sigma`` levels, the same in every channel."""
+    n = (_NORMAL_LUT * np.float32(sigma))[rng.integers(0, 256, (h, w), dtype=np.uint8)]
+    return cv2.merge([n, n, n])
+
+
 def make_background(
-    kind: str, width: int, height: int, rng: np.random.Generator, px_per_mm: float = 6.9
+    kind: str,
+    width: int,
+    height: int,
+    rng: np.random.Generator,
+    px_per_mm: float = 6.9,
+    light: np.ndarray | None = None,
 ) -> np.ndarray:
-    """A table surface: ``mat`` (cutting mat with grid), ``wood``, ``paper`` or ``foam``."""
+    """A table surface: ``mat`` (cutting mat with grid), ``wood``, ``paper`` or ``foam``, lit
+    by the (H, W) float32 ``light`` field when given."""
     if kind not in BACKGROUNDS:
         raise ValueError(f"unknown background {kind!r}; expected one of {', '.join(BACKGROUNDS)}")
     w, h = int(width), int(height)
+    gain = np.ones((h, w), np.float32) if light is None else light.astype(np.float32, copy=True)
     if kind == "mat":
         bases = [(70, 112, 52), (96, 84, 60), (60, 60, 62), (120, 100, 70)]
-        base = np.array(bases[int(rng.integers(len(bases)))], np.float32)
-        img = np.empty((h, w, 3), np.float32)
-        img[:] = base * rng.uniform(0.85, 1.15)
-        img *= (0.94 + 0.12 * _low_freq(rng, w, h, 48))[..., None]
+        base = np.array(bases[int(rng.integers(len(bases)))], np.float32) * rng.uniform(0.85, 1.15)
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = np.clip(base, 0, 255).astype(np.uint8)
         pitch = 10.0 * px_per_mm * rng.uniform(0.95, 1.05)
         off = rng.uniform(0, pitch, 2)
-        line = np.array([min(255.0, v * 1.45 + 25) for v in base], np.float32)
+        line = np.clip(base * 1.45 + 25, 0, 255).astype(np.uint8)
         thick = max(1, round(px_per_mm * 0.18))
         for x in np.arange(off[0], w, pitch):
             img[:, int(x) : int(x) + thick] = line
         for y in np.arange(off[1], h, pitch):
             img[int(y) : int(y) + thick, :] = line
+        gain *= 0.94 + 0.12 * _low_freq(rng, w, h, 48)
     elif kind == "wood":
         base = np.array([60, 110, 165], np.float32) * rng.uniform(0.7, 1.2)
-        warp = _low_freq(rng, w, h, 64) * 40.0
-        coord = (
-            np.arange(h, dtype=np.float32)[:, None] + warp
-            if rng.random() < 0.5
-            else np.arange(w, dtype=np.float32)[None, :] + warp
-        )
-        freq = rng.uniform(0.08, 0.2)
-        grain = 0.5 + 0.5 * np.sin(coord * freq + 3.0 * _low_freq(rng, w, h, 16))
-        img = base[None, None, :] * (0.78 + 0.3 * grain[..., None])
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = np.clip(base, 0, 255).astype(np.uint8)
+        along_rows = rng.random() < 0.5
+        n = h if along_rows else w
+        # fine streaks across the grain, plus slowly wandering growth rings
+        streaks = cv2.GaussianBlur(rng.random((n, 1)).astype(np.float32), (1, 0), 1.2).ravel()
+        ring = np.arange(n, dtype=np.float32)
+        if along_rows:
+            coord = ring[:, None] + _low_freq(rng, w, h, 160) * 25.0
+            fine = streaks[:, None]
+        else:
+            coord = ring[None, :] + _low_freq(rng, w, h, 160) * 25.0
+            fine = streaks[None, :]
+        freq = np.float32(rng.uniform(0.03, 0.08))
+        grain = 0.6 * np.sin(coord * freq) + 0.8 * (fine - 0.5)
+        gain *= 0.93 + 0.15 * grain
     elif kind == "paper":
         base = np.array([228, 232, 236], np.float32) * rng.uniform(0.88, 1.0)
-        img = np.empty((h, w, 3), np.float32)
-        img[:] = base
-        img *= (0.96 + 0.05 * _low_freq(rng, w, h, 40))[..., None]
-        img += rng.normal(0, 3.0, (h, w, 1)).astype(np.float32)
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = np.clip(base, 0, 255).astype(np.uint8)
+        gain *= 0.96 + 0.05 * _low_freq(rng, w, h, 40)
+        img = cv2.add(img, _speckle(rng, w, h, 3.0), dtype=cv2.CV_8U)
     else:  # foam: dark antistatic foam, fine speckle
         base = np.array([45, 45, 48], np.float32) * rng.uniform(0.8, 1.4)
-        img = np.empty((h, w, 3), np.float32)
-        img[:] = base
-        img += rng.normal(0, 4.0, (h, w, 1)).astype(np.float32)
-    return np.clip(img, 0, 255).astype(np.uint8)
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = np.clip(base, 0, 255).astype(np.uint8)
+        img = cv2.add(img, _speckle(rng, w, h, 4.0), dtype=cv2.CV_8U)
+    return _gain(img, gain)
 
 
 @dataclass(frozen=True)
@@ -230,15 +258,15 @@ class Lighting:
 
 
 def apply_lighting(image: np.ndarray, lighting: Lighting) -> np.ndarray:
-    f = lighting.field(image.shape[1], image.shape[0])
-    return np.clip(image.astype(np.float32) * f[..., None], 0, 255).astype(np.uint8)
+    return _gain(image, lighting.field(image.shape[1], image.shape[0]))
 
 
 def add_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """Gaussian sensor noise of ``sigma`` grey levels (quantised to 256 levels of the normal)."""
     if sigma <= 0:
         return image
-    noise = rng.normal(0.0, sigma, image.shape).astype(np.float32)
-    return np.clip(image.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+    noise = (_NORMAL_LUT * np.float32(sigma))[rng.integers(0, 256, image.shape, dtype=np.uint8)]
+    return cv2.add(image, noise, dtype=cv2.CV_8U)
 
 
 class NoiseBank:

@@ -19,6 +19,7 @@ from sorter_gui.sim.render import (
     NoiseBank,
     Shadow,
     Sprite,
+    apply_lighting,
     composite,
     make_background,
     make_sprite,
@@ -55,8 +56,7 @@ class WorldRenderer:
         bg = make_background(background, w, h, rng, px_per_mm=geometry.scale_px_per_mm)
         if bins:
             self._draw_bins(bg, bins, bin_radius_mm)
-        f = self.lighting.field(w, h)
-        self.background = np.clip(bg.astype(np.float32) * f[..., None], 0, 255).astype(np.uint8)
+        self.background = apply_lighting(bg, self.lighting)
         k = geometry.scale_px_per_mm
         self.shadow = Shadow(0.35 * k, 0.45 * k, 0.35, 0.3 * k) if shadows else None
         self.noise = NoiseBank(w, h, noise_sigma, seed=seed)

@@ -129,10 +129,8 @@ def synth_sample(
     )
     kind = opts.background or BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
     lighting = Lighting.random(rng) if opts.lighting else Lighting((0.0, 0.0), 0.0, 1.0)
-    image = make_background(kind, w, h, rng, px_per_mm=scale)
-    if opts.lighting:
-        f = lighting.field(w, h)
-        image = np.clip(image.astype(np.float32) * f[..., None], 0, 255).astype(np.uint8)
+    light = lighting.field(w, h) if opts.lighting else None
+    image = make_background(kind, w, h, rng, px_per_mm=scale, light=light)
     light_dir = rng.uniform(0, 2 * math.pi)
     shadow = None
     if opts.shadows:
