@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import io
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,7 +25,13 @@ from typing import Any
 import numpy as np
 
 from sorter_gui.vision.dataset import CATEGORY_IDS, CocoDataset
-from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS, Detection, combined_label
+from sorter_gui.vision.detection import (
+    CATEGORIES,
+    NUM_DIRECTIONS,
+    Detection,
+    Detector,
+    combined_label,
+)
 from sorter_gui.vision.results import check_results, detections_to_results
 
 MATCH_IOU = 0.5
@@ -211,6 +218,22 @@ def match_directions(
     return matched, int(np.trace(confusion)), confusion
 
 
+# ------------------------------------------------------------------ running a detector
+def detect_dataset(
+    detector: Detector, dataset: CocoDataset
+) -> tuple[dict[int, list[Detection]], list[float]]:
+    """Run ``detector`` on every image: (detections per image id, seconds per ``detect`` call).
+    Reading the image is not timed."""
+    found: dict[int, list[Detection]] = {}
+    seconds: list[float] = []
+    for entry in dataset.images:
+        image = dataset.read_image(entry)
+        started = time.perf_counter()
+        found[entry.id] = list(detector.detect(image))
+        seconds.append(time.perf_counter() - started)
+    return found, seconds
+
+
 # --------------------------------------------------------------------------- table
 def _pct(value: float | None) -> str:
     return "   n/a" if value is None else f"{100.0 * value:6.1f}"
@@ -245,6 +268,7 @@ __all__ = [
     "COMBINED_LABELS",
     "EvaluationReport",
     "box_iou",
+    "detect_dataset",
     "evaluate",
     "evaluate_report",
     "format_report",

@@ -29,7 +29,7 @@ def default_cache_dir() -> Path:
     return Path(base)
 
 
-def test_set_dir(
+def testset_dir(
     images: int = TEST_SET_IMAGES,
     seed: int = TEST_SET_SEED,
     width: int = 1280,
@@ -51,7 +51,7 @@ def make_test_set(
 ) -> CocoDataset:
     """The test set in ``out_dir`` (default: a cache folder under the temp dir), generated if
     it is missing or was generated with other parameters."""
-    out = Path(out_dir) if out_dir is not None else test_set_dir(images, seed, width, height)
+    out = Path(out_dir) if out_dir is not None else testset_dir(images, seed, width, height)
     wanted = {"seed": seed, "images": images, "width": width, "height": height}
     if (out / "annotations.json").is_file():
         try:
