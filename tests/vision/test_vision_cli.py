@@ -196,3 +196,53 @@ def test_console_script_exits_nonzero_without_traceback(tmp_path: Path) -> None:
     )
     assert run.returncode == 2
     assert run.stderr.strip().startswith("sorter-eval: error:") and "Traceback" not in run.stderr
+
+
+def test_model_options_pass_through_to_load_detector(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """--model goes through sorter_gui.vision.diffddet.load_detector (a stand-in module here, so
+    the test needs no checkpoint and no torch)."""
+    import types
+
+    from sorter_gui.vision.detection import Detection, Detector
+
+    calls = []
+
+    class Fixed(Detector):
+        name = "fake-diffddet"
+
+        def detect(self, image: np.ndarray) -> list[Detection]:
+            return [Detection((1.0, 2.0, 30.0, 12.0), 1, 3, 0.75)]
+
+    def load_detector(path, device="cpu", steps=1, score_threshold=0.5):
+        calls.append((Path(path), device, steps, score_threshold))
+        return Fixed()
+
+    fake = types.ModuleType("sorter_gui.vision.diffddet")
+    fake.load_detector = load_detector  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "sorter_gui.vision.diffddet", fake)
+    model = tmp_path / "model.pt"
+    model.write_bytes(b"weights")
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), np.full((48, 64, 3), 90, np.uint8))
+    pred = tmp_path / "p.json"
+    args = [
+        str(image),
+        "--model",
+        str(model),
+        "--steps",
+        "4",
+        "--device",
+        "cuda:1",
+        "--score-threshold",
+        "0.3",
+        "--json",
+        str(pred),
+    ]
+    assert detect_cli.main(args) == 0
+    assert calls == [(model, "cuda:1", 4, 0.3)]
+    (result,) = json.loads(pred.read_text())
+    assert result["category_id"] == 2 and result["direction"] == 3
+    assert result["bbox"] == [1.0, 2.0, 29.0, 10.0] and "angle" not in result
+    assert "fake-diffddet: 1 detections in 1 images" in capsys.readouterr().out
