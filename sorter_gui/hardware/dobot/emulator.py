@@ -138,6 +138,7 @@ class DobotEmulator:
         self._lose_next: list[int | None] = []  # requests lost on the way in
         self._executed: list[Executed] = []
         self._received: list[p.Frame] = []
+        self._received_at: list[float] = []  # monotonic time each frame was parsed
         self._replies_sent = 0
         self._replies_dropped = 0
         self._max_queue_length = 0
@@ -221,6 +222,12 @@ class DobotEmulator:
         """Every valid frame the emulator received (a copy)."""
         with self._cond:
             return list(self._received)
+
+    @property
+    def received_at(self) -> list[float]:
+        """When each frame of :attr:`received` was parsed (``time.monotonic()``)."""
+        with self._cond:
+            return list(self._received_at)
 
     @property
     def pose(self) -> Pose:
@@ -356,6 +363,7 @@ class DobotEmulator:
                 del self._lose_next[lost]
                 return None
             self._received.append(frame)
+            self._received_at.append(time.monotonic())
             try:
                 cmd = p.Cmd(frame.cmd)
             except ValueError:
