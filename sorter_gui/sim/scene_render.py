@@ -63,6 +63,7 @@ class WorldRenderer:
         self._sprites: dict[str, tuple[SimPart, Sprite]] = {}
         self._layer_key: tuple[SimPart, ...] | None = None
         self._layer: np.ndarray | None = None
+        self._marker: tuple[tuple[float, float, float], _MarkerPatch] | None = None
 
     # --- parts ------------------------------------------------------------------------
     def part_axis(self, part: SimPart) -> np.ndarray:
@@ -200,7 +201,10 @@ class WorldRenderer:
             ]
             _fill(image, self._px(np.array(finger)), (205, 205, 210), 1.0)
         if snap.tool_marker_visible:
-            _draw_marker(image, (u, v), self.geometry, tool)
+            key = (u, v, tool.r)
+            if self._marker is None or self._marker[0] != key:
+                self._marker = (key, _marker_patch((u, v), self.geometry, tool))
+            _paste_marker(image, self._marker[1])
 
 
 def _fill(image: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int], opacity: float) -> None:
@@ -222,19 +226,20 @@ def _fill(image: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int], opac
     cv2.addWeighted(over, opacity, roi, 1.0 - opacity, 0.0, dst=roi)
 
 
-def _draw_marker(image: np.ndarray, uv: tuple[float, float], geometry: CameraGeometry, tool: Pose):
-    """A white disc with two black opposite quadrants: its saddle point is the tool tip.
+_MarkerPatch = tuple[int, int, np.ndarray, np.ndarray]
 
-    Drawn analytically with 4x4 supersampling (cv2's filled sectors are off by up to half a
+
+def _marker_patch(uv: tuple[float, float], geometry: CameraGeometry, tool: Pose) -> _MarkerPatch:
+    """Coverage of a white disc with two black opposite quadrants whose saddle point is the
+    tool tip: (x0, y0, covered fraction, white fraction) over its pixel rectangle.
+
+    Computed analytically with 4x4 supersampling (cv2's filled sectors are off by up to half a
     pixel, too much for a calibration target)."""
     k = geometry.scale_px_per_mm
     r = TOOL_MARKER_RADIUS_MM * k
     outer = 1.25 * r
-    h, w = image.shape[:2]
-    x0, y0 = max(math.floor(uv[0] - outer) - 1, 0), max(math.floor(uv[1] - outer) - 1, 0)
-    x1, y1 = min(math.ceil(uv[0] + outer) + 2, w), min(math.ceil(uv[1] + outer) + 2, h)
-    if x1 <= x0 or y1 <= y0:
-        return
+    x0, y0 = math.floor(uv[0] - outer) - 1, math.floor(uv[1] - outer) - 1
+    x1, y1 = math.ceil(uv[0] + outer) + 2, math.ceil(uv[1] + outer) + 2
     d = geometry.local_affine(tool.x, tool.y) @ np.array(
         [math.cos(math.radians(tool.r)), math.sin(math.radians(tool.r))]
     )
@@ -250,9 +255,20 @@ def _draw_marker(image: np.ndarray, uv: tuple[float, float], geometry: CameraGeo
     black = (rr <= r * r) & (along * across > 0)
     inside = rr <= outer * outer
     shape = (y1 - y0, n, x1 - x0, n)
-    cover = inside.reshape(shape).mean(axis=(1, 3))
-    dark = black.reshape(shape).mean(axis=(1, 3))
-    roi = image[y0:y1, x0:x1].astype(np.float32)
-    white = cover - dark
-    out = roi * (1.0 - cover)[..., None] + 255.0 * white[..., None]
-    image[y0:y1, x0:x1] = np.clip(out, 0, 255).astype(np.uint8)
+    cover = inside.reshape(shape).mean(axis=(1, 3)).astype(np.float32)
+    dark = black.reshape(shape).mean(axis=(1, 3)).astype(np.float32)
+    return x0, y0, cover, cover - dark
+
+
+def _paste_marker(image: np.ndarray, patch: _MarkerPatch) -> None:
+    x0, y0, cover, white = patch
+    h, w = image.shape[:2]
+    ph, pw = cover.shape
+    cx0, cy0 = max(x0, 0), max(y0, 0)
+    cx1, cy1 = min(x0 + pw, w), min(y0 + ph, h)
+    if cx1 <= cx0 or cy1 <= cy0:
+        return
+    sl = (slice(cy0 - y0, cy1 - y0), slice(cx0 - x0, cx1 - x0))
+    c, wh = cover[sl][..., None], white[sl][..., None]
+    roi = image[cy0:cy1, cx0:cx1].astype(np.float32)
+    image[cy0:cy1, cx0:cx1] = np.clip(roi * (1.0 - c) + 255.0 * wh, 0, 255).astype(np.uint8)

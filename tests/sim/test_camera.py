@@ -104,9 +104,15 @@ def test_frame_clock_counts_skipped_frames() -> None:
         first = cam.grab(timeout_s=1.0)
         frames = [cam.grab(timeout_s=1.0) for _ in range(5)]
         second = frames[-1]
-        # never ahead of the camera's clock: five more frames take at least 4 periods
-        assert second.timestamp_s - first.timestamp_s >= 4 * period
-        assert [f.frame_id for f in frames] == list(range(first.frame_id + 1, first.frame_id + 6))
+        # never ahead of the camera's clock; a slow reader sees the frames it missed counted
+        assert (
+            second.timestamp_s - first.timestamp_s
+            >= (second.frame_id - first.frame_id - 1) * period
+        )
+        prev = first
+        for frame in frames:
+            assert frame.frame_id == prev.frame_id + frame.skipped + 1
+            prev = frame
         time.sleep(period * 5.5)  # let frames go by unconsumed (the camera's clock runs on)
         third = cam.grab(timeout_s=1.0)
         assert third.skipped >= 3 and third.frame_id == second.frame_id + third.skipped + 1
@@ -146,3 +152,17 @@ def test_rendering_follows_the_world() -> None:
     after = cam.render()
     assert not np.array_equal(before, after)
     assert len(cam.annotations()) == 5
+
+
+def test_mapping_carries_the_lens_when_distortion_is_on() -> None:
+    world = SimWorld(make_scene(5, 8), mount=CameraMount(k1=-0.12))
+    cam = SimCamera(world, fps=None, noise_sigma=0)
+    mapping = cam.mapping()
+    for part, lab in zip(world.parts, cam.annotations(), strict=True):
+        truth = cam.geometry.table_to_pixel([part.center])[0]
+        assert math.dist(mapping.pixel_to_table([truth])[0], part.center) < 0.01
+        assert math.dist(mapping.table_to_pixel([part.center])[0], truth) < 0.01
+        x, y, w, h = lab.bbox_xywh
+        assert x <= truth[0] + 0.5 <= x + w and y <= truth[1] + 0.5 <= y + h
+    plain = SimCamera(SimWorld(), fps=None).mapping()
+    assert getattr(plain, "lens", None) is None

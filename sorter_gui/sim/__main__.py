@@ -1,0 +1,79 @@
+"""Render the simulated table or a synthetic sample to an image file, to look at.
+
+python -m sorter_gui.sim table --seed 3 --parts 12 --out table.png [--marker] [--tool X Y]
+python -m sorter_gui.sim synth --seed 3 --out sample.png [--labels]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from sorter_gui.fileio import atomic_write_bytes
+from sorter_gui.hardware.arm import Pose
+from sorter_gui.sim.camera import SimCamera
+from sorter_gui.sim.synth import PartAnnotation, synth_sample
+from sorter_gui.sim.world import SimWorld, make_scene
+from sorter_gui.vision.detection import combined_label
+
+
+def draw_labels(image: np.ndarray, labels: list[PartAnnotation]) -> np.ndarray:
+    out = image.copy()
+    for lab in labels:
+        x, y, w, h = lab.bbox_xywh
+        cv2.rectangle(out, (int(x), int(y)), (int(x + w), int(y + h)), (0, 0, 255), 1)
+        cv2.putText(out, combined_label(lab.category, lab.direction), (int(x), int(y) - 3),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 255), 1, cv2.LINE_AA)  # fmt: skip
+    return out
+
+
+def write_image(path: Path, image: np.ndarray) -> None:
+    try:
+        ok, data = cv2.imencode(path.suffix or ".png", image)
+    except cv2.error:
+        ok = False
+    if not ok:
+        raise ValueError(f"{path}: cannot encode an image with suffix {path.suffix!r}")
+    atomic_write_bytes(path, data.tobytes())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sorter_gui.sim", description=__doc__)
+    sub = parser.add_subparsers(dest="what", required=True)
+    table = sub.add_parser("table", help="the simulated camera's view of a seeded table")
+    table.add_argument("--parts", type=int, default=12)
+    table.add_argument("--marker", action="store_true", help="show the calibration marker")
+    table.add_argument("--tool", type=float, nargs=2, metavar=("X", "Y"), help="tool over x, y")
+    synth = sub.add_parser("synth", help="one synthetic training sample")
+    synth.add_argument("--labels", action="store_true", help="draw the label boxes")
+    for p in (table, synth):
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--width", type=int, default=1280)
+        p.add_argument("--height", type=int, default=1024)
+        p.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    try:
+        if args.what == "table":
+            world = SimWorld(make_scene(args.seed, args.parts))
+            if args.tool:
+                world.set_tool_pose(Pose(args.tool[0], args.tool[1], -40.0, 0.0))
+            world.tool_marker_visible = args.marker
+            image = SimCamera(world, args.width, args.height, fps=None).render()
+        else:
+            image, labels = synth_sample(args.seed, args.width, args.height)
+            if args.labels:
+                image = draw_labels(image, labels)
+        write_image(args.out, image)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
