@@ -180,13 +180,18 @@ def print_families(cells: dict, sizes: dict[int, tuple[int, float]]) -> list[str
                     continue
                 median = statistics.median(cell.seconds)
                 print(
-                    f"| {layout} | {n} | {method} | {100 * np.mean(cell.excess_best):.2f}% / "
-                    f"{100 * max(cell.excess_best):.2f}% | {100 * np.mean(cell.excess_bound):.2f}% "
+                    f"| {layout} | {n} | {method} | {_pct(np.mean(cell.excess_best))} / "
+                    f"{_pct(max(cell.excess_best))} | {_pct(np.mean(cell.excess_bound))} "
                     f"| {_ms(median)} |"
                 )
                 if method == "best":
                     failures += _check_targets(layout, n, cell, median)
     return failures
+
+
+def _pct(fraction: float) -> str:
+    # a plan that meets the bound can sit a rounding error below it
+    return f"{100 * fraction:.2f}%" if abs(fraction) >= 5e-7 else "0.00%"
 
 
 def _ms(seconds: float) -> str:

@@ -6,7 +6,8 @@ Methods
 - ``"best"`` (default): the NN-seeded GA, with a second seed in generation 0 (the assignment
   relaxation's cycle cover patched into one tour) and a memetic step: each time the best
   individual changes it is polished by 2-opt / or-opt local search with a few perturbations
-  and put back. With at most ``EXACT_IN_BEST`` items an exact Held-Karp solve finishes it.
+  and put back. It stops early once the plan meets the lower bound (provably optimal); with at
+  most ``EXACT_IN_BEST`` items an exact Held-Karp solve finishes it otherwise.
 - ``"nn"``: nearest neighbour alone. ``"exact"``: Held-Karp (at most ``EXACT_MAX_ITEMS`` items).
 
 Every result carries the assignment lower bound, so ``length / lower_bound - 1`` bounds how far
@@ -32,6 +33,7 @@ log = logging.getLogger(__name__)
 
 METHODS = ("ga", "ga-nn", "best", "nn", "exact")
 EXACT_IN_BEST = 12
+CERTIFIED_RTOL = 1e-9  # a plan this close to the lower bound is optimal up to rounding
 
 
 @dataclass(frozen=True)
@@ -78,7 +80,8 @@ def plan(
     """Order the picks of ``problem``; deterministic for a given ``seed``.
 
     ``generations`` bounds the GA's bred generations; it also stops after ``patience``
-    generations without a better best. ``on_generation`` gets every generation's stats
+    generations without a better best ("best" also stops as soon as its plan meets the lower
+    bound, which proves it optimal). ``on_generation`` gets every generation's stats
     (generation 0 included); ``should_stop()`` returning True ends the GA between generations
     with the best so far (``cancelled=True``).
     """
@@ -146,12 +149,15 @@ def plan(
             stale += 1
         if stats.generation >= generations or stale >= patience:
             break
+        if method == "best" and best_length <= bound * (1 + CERTIFIED_RTOL):
+            break  # provably optimal already: no generation can improve on it
         if should_stop is not None and should_stop():
             cancelled = True
             break
 
     assert best_order is not None
-    if method == "best" and not cancelled and n <= EXACT_IN_BEST:
+    certified = best_length <= bound * (1 + CERTIFIED_RTOL)
+    if method == "best" and not cancelled and not certified and n <= EXACT_IN_BEST:
         exact = held_karp(costs)
         if costs.length(exact) < best_length - IMPROVEMENT_EPS:
             best_order = exact

@@ -123,3 +123,11 @@ def test_best_is_near_the_bound_on_larger_instances() -> None:
     nn = plan(problem, "nn")
     assert result.length < nn.length
     assert result.gap_bound < 0.02
+
+
+def test_best_stops_once_its_plan_meets_the_bound() -> None:
+    problem = generate_instance(50, 1, "bins")  # three bins: here the bound is attained
+    result = plan(problem)
+    assert result.gap_bound < 1e-9
+    assert result.generations == 0
+    assert plan(problem, "ga-nn", generations=30).generations > 0
