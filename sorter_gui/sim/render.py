@@ -158,7 +158,7 @@ def _gain(image: np.ndarray, gain: np.ndarray) -> np.ndarray:
 
 def _speckle(rng: np.random.Generator, w: int, h: int, sigma: float) -> np.ndarray:
     """Grey (H, W, 3) float32 noise of ``sigma`` levels, the same in every channel."""
-    n = (_NORMAL_LUT * np.float32(sigma))[rng.integers(0, 256, (h, w), dtype=np.uint8)]
+    n = cv2.LUT(rng.integers(0, 256, (h, w), dtype=np.uint8), _NORMAL_LUT * np.float32(sigma))
     return cv2.merge([n, n, n])
 
 
@@ -246,15 +246,19 @@ class Lighting:
         )
 
     def field(self, width: int, height: int) -> np.ndarray:
-        x = (np.arange(width, dtype=np.float32) - width / 2) / width
-        y = (np.arange(height, dtype=np.float32) - height / 2) / height
+        """The (H, W) float32 field; smooth, so it is computed on a coarse grid and resized."""
+        gw, gh = min(width, 64), min(height, 64)
+        # coarse samples at the pixel centres the resize maps them to
+        x = ((np.arange(gw, dtype=np.float32) + 0.5) * width / gw - 0.5 - width / 2) / width
+        y = ((np.arange(gh, dtype=np.float32) + 0.5) * height / gh - 0.5 - height / 2) / height
         f = (
             1
             + self.gradient[0] * x[None, :]
             + self.gradient[1] * y[:, None]
             - self.vignette * 2 * (x[None, :] ** 2 + y[:, None] ** 2)
         )
-        return (self.level * f).astype(np.float32)
+        coarse = (self.level * f).astype(np.float32)
+        return cv2.resize(coarse, (width, height), interpolation=cv2.INTER_LINEAR)
 
 
 def apply_lighting(image: np.ndarray, lighting: Lighting) -> np.ndarray:
@@ -265,7 +269,7 @@ def add_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.n
     """Gaussian sensor noise of ``sigma`` grey levels (quantised to 256 levels of the normal)."""
     if sigma <= 0:
         return image
-    noise = (_NORMAL_LUT * np.float32(sigma))[rng.integers(0, 256, image.shape, dtype=np.uint8)]
+    noise = cv2.LUT(rng.integers(0, 256, image.shape, dtype=np.uint8), _NORMAL_LUT * sigma)
     return cv2.add(image, noise, dtype=cv2.CV_8U)
 
 

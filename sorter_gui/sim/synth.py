@@ -94,13 +94,20 @@ def _rect_polygon(cx: float, cy: float, angle_deg: float, length: float, width: 
     )
 
 
-def _overlap_fraction(occupied: np.ndarray, poly: np.ndarray) -> tuple[float, np.ndarray]:
-    mask = np.zeros_like(occupied)
-    cv2.fillConvexPoly(mask, np.round(poly * 4).astype(np.int32), 1, cv2.LINE_8, shift=2)
+def _overlap_fraction(occupied: np.ndarray, poly: np.ndarray) -> tuple[float, tuple, np.ndarray]:
+    """Fraction of ``poly`` already covered, and its mask within its bounding rectangle."""
+    h, w = occupied.shape
+    x0, y0 = max(int(poly[:, 0].min()) - 1, 0), max(int(poly[:, 1].min()) - 1, 0)
+    x1, y1 = min(int(poly[:, 0].max()) + 2, w), min(int(poly[:, 1].max()) + 2, h)
+    window = (slice(y0, y1), slice(x0, x1))
+    mask = np.zeros((max(y1 - y0, 0), max(x1 - x0, 0)), np.uint8)
+    if mask.size:
+        local = np.round((poly - [x0, y0]) * 4).astype(np.int32)
+        cv2.fillConvexPoly(mask, local, 1, cv2.LINE_8, shift=2)
     area = int(mask.sum())
     if area == 0:
-        return 1.0, mask
-    return float((mask & occupied).sum()) / area, mask
+        return 1.0, window, mask
+    return float((mask & occupied[window]).sum()) / area, window, mask
 
 
 def synth_sample(
@@ -168,11 +175,10 @@ def synth_sample(
                 cy = float(rng.uniform(margin, h - margin))
             if not (margin <= cx <= w - margin and margin <= cy <= h - margin):
                 continue
-            frac, mask = _overlap_fraction(
-                occupied, _rect_polygon(cx, cy, angle, length_px, width_px)
-            )
+            poly = _rect_polygon(cx, cy, angle, length_px, width_px)
+            frac, window, mask = _overlap_fraction(occupied, poly)
             if frac <= opts.max_overlap:
-                occupied |= mask
+                occupied[window] |= mask
                 placed.append((cx, cy, angle, look))
                 break
         else:
