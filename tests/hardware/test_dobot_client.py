@@ -38,7 +38,10 @@ def keys(frames: list[p.Frame]) -> list[tuple[int, int]]:
 
 def test_startup_sequence(emulator: DobotEmulator, dobot: DobotMagician) -> None:
     assert dobot.info is not None and dobot.info.version == (3, 7, 0)
-    assert keys(emulator.received) == [
+    sent = keys(emulator.received)
+    sync = sent.index((C.WAIT_CMD, 3))
+    assert set(sent[sync + 1 :]) == {(C.QUEUE_CURRENT_INDEX, 0), (C.ALARMS, 0)}  # waits for it
+    assert sent[: sync + 1] == [
         (C.DEVICE_NAME, 0),
         (C.DEVICE_SN, 0),
         (C.DEVICE_VERSION, 0),
@@ -359,3 +362,24 @@ def _catch(errors: list[BaseException], call, *args) -> None:  # type: ignore[no
         call(*args)
     except BaseException as exc:
         errors.append(exc)
+
+
+@pytest.mark.parametrize("how", ["estop", "stop"])
+def test_lost_ack_after_a_cleared_queue_is_still_decided_right(
+    emulator: DobotEmulator, dobot: DobotMagician, how: str
+) -> None:
+    dobot.move_to(Pose(200.0, 0.0, 0.0, 0.0), MoveMode.MOVL)
+    dobot.set_speed(20.0)
+    dobot.queue_move(Pose(300.0, 0.0, 0.0, 0.0), MoveMode.MOVL)
+    dobot.queue_move(Pose(200.0, 50.0, 0.0, 0.0), MoveMode.MOVL)  # cleared, never finishes
+    wait_until(lambda: emulator.is_moving, 1.0, "the move to start")
+    dobot.emergency_stop() if how == "estop" else dobot.stop()
+    wait_until(lambda: not emulator.is_moving, 100 * TIME_SCALE, "the arm to stand still")
+    dobot.set_speed(200.0)
+    emulator.drop_next_reply(C.PTP_CMD)  # enqueued, but the ack is lost
+    dobot.move_to(Pose(250.0, -30.0, 0.0, 0.0))
+    emulator.lose_next_request(C.PTP_CMD)  # never arrives at all
+    dobot.move_to(Pose(230.0, 30.0, 0.0, 0.0))
+    done = [e.target for e in emulator.executed if e.cmd is C.PTP_CMD and e.status == "done"]
+    assert done[-2:] == [Pose(250.0, -30.0, 0.0, 0.0), Pose(230.0, 30.0, 0.0, 0.0)]
+    assert Pose(200.0, 50.0, 0.0, 0.0) not in done

@@ -145,6 +145,7 @@ class DobotMagician(Arm):
         self._current = 0
         self._queued_pose: Pose | None = None  # where the last queued motion ends
         self._need_start = False
+        self._resync = False  # the queue was cleared: learn the next index before relying on it
         self._stopped = False  # stop() paused the queue; cleared when execution restarts
         self._wakeup = threading.Event()
         self.last_estop_write_s: float | None = None  # call -> force-stop frame written
@@ -211,18 +212,22 @@ class DobotMagician(Arm):
             self._need_start = False
             self._current = self._read_index()
             self._queued_pose = self.pose()
-            self._last_index = self._sync_index()
+            gen = self._require().generation
+            self._last_index = self._sync_index(gen)
+        self._wait_for(self._last_index, gen)  # the queue runs: connect returns when idle
 
-    def _sync_index(self) -> int:
-        """Learn the firmware's next queued index with a harmless queued WAIT 0 (resent until
-        acknowledged: running it twice does nothing)."""
+    def _sync_index(self, gen: int) -> int:
+        """Learn the firmware's latest queued index with a harmless queued WAIT 0 (resent until
+        acknowledged: running it twice does nothing). Needed at startup and after every clear:
+        the cleared commands never finish, so the index they were given means nothing."""
         link = self._require()
         for _ in range(1 + self.retries):
             try:
-                index = p.unpack_u64(link.request(p.wait_ms(0)).params)
+                index = p.unpack_u64(link.request(p.wait_ms(0), generation=gen).params)
             except NoReply:
                 continue
-            self._pending.append(_Pending(index, 0.0, "WAIT 0 (sync)"))
+            with self._state_lock:
+                self._pending.append(_Pending(index, 0.0, "WAIT 0 (sync)"))
             return index
         raise ArmError(f"the arm on {link.port} does not acknowledge queued commands")
 
@@ -401,6 +406,13 @@ class DobotMagician(Arm):
             with self._state_lock:
                 self._need_start = False
                 self._stopped = False
+        if self._resync:
+            with self._state_lock:
+                self._pending.clear()  # whatever was cleared never finishes
+            index = self._sync_index(gen)
+            with self._state_lock:
+                self._last_index = index
+                self._resync = False
         for _attempt in range(3):
             last = self._last_index
             try:
@@ -533,6 +545,7 @@ class DobotMagician(Arm):
         with self._state_lock:
             self._pending.clear()
             self._need_start = True
+            self._resync = True
             self._queued_pose = None
 
     # --- stopping --------------------------------------------------------------------
@@ -546,6 +559,7 @@ class DobotMagician(Arm):
         with self._state_lock:
             self._stopped = True
             self._need_start = True
+            self._resync = True
             self._queued_pose = None
 
     def emergency_stop(self) -> None:
