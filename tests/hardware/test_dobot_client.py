@@ -383,3 +383,13 @@ def test_lost_ack_after_a_cleared_queue_is_still_decided_right(
     done = [e.target for e in emulator.executed if e.cmd is C.PTP_CMD and e.status == "done"]
     assert done[-2:] == [Pose(250.0, -30.0, 0.0, 0.0), Pose(230.0, 30.0, 0.0, 0.0)]
     assert Pose(200.0, 50.0, 0.0, 0.0) not in done
+
+
+def test_built_from_the_app_config(emulator: DobotEmulator) -> None:
+    from sorter_gui.config import ArmConfig
+
+    config = ArmConfig(backend="dobot", port=emulator.port, speed_mm_s=150.0, jump_height_mm=30.0)
+    with DobotMagician.from_config(config, time_scale=TIME_SCALE) as arm:
+        assert arm.port == emulator.port
+    params = emulator.motion_params
+    assert (params.xyz_velocity, params.jump_height) == (150.0, 30.0)

@@ -18,6 +18,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
 
 from sorter_gui.hardware.arm import (
     Arm,
@@ -33,6 +34,9 @@ from sorter_gui.hardware.arm import (
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.dobot.link import NoReply, SerialLink, auto_detect_port
 from sorter_gui.hardware.dobot.motion import MotionParams, motion_time_s
+
+if TYPE_CHECKING:
+    from sorter_gui.config import ArmConfig
 
 log = logging.getLogger(__name__)
 
@@ -149,6 +153,15 @@ class DobotMagician(Arm):
         self._stopped = False  # stop() paused the queue; cleared when execution restarts
         self._wakeup = threading.Event()
         self.last_estop_write_s: float | None = None  # call -> force-stop frame written
+
+    @classmethod
+    def from_config(cls, config: ArmConfig, **options: Any) -> DobotMagician:
+        """Build from the ``[arm]`` section of the application config (``backend = "dobot"``);
+        ``options`` override or add constructor arguments (``limits``, timeouts, ...)."""
+        options.setdefault("speed_mm_s", config.speed_mm_s)
+        options.setdefault("acceleration_mm_s2", config.acceleration_mm_s2)
+        options.setdefault("jump_height_mm", config.jump_height_mm)
+        return cls(config.port, **options)
 
     # --- connection ------------------------------------------------------------------
 
