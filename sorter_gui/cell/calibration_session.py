@@ -38,7 +38,7 @@ from sorter_gui.calibration.fit import (
     PlanarFit,
     fit_planar,
 )
-from sorter_gui.calibration.lens import LensModel
+from sorter_gui.calibration.lens import LensCalibrationError, LensModel, load_lens
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.calibration.marker import MarkerHit, find_marker
 from sorter_gui.calibration.store import (
@@ -574,6 +574,28 @@ class CalibrationSession(QObject):
         self.fit_changed.emit(fit)
         self.loaded.emit(str(path))
         self.message.emit(f"loaded {path}")
+        return True
+
+    def load_lens(self, path: str | Path | None) -> bool:
+        """Correct lens distortion with a model from ``sorter-calibrate lens`` (None: none)."""
+        if path is None:
+            self.lens = None
+        else:
+            try:
+                lens = load_lens(path)
+            except LensCalibrationError as exc:
+                self.error.emit(str(exc))
+                return False
+            w, h = self.camera_identity.width, self.camera_identity.height
+            if w and h and lens.image_size != (w, h):
+                self.error.emit(
+                    f"{path}: lens model is for {lens.image_size[0]}x{lens.image_size[1]} "
+                    f"images, the camera gives {w}x{h}"
+                )
+                return False
+            self.lens = lens
+            self.message.emit(f"lens correction from {path}")
+        self.refit()
         return True
 
     def use_for_sorting(self) -> bool:

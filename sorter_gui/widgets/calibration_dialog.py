@@ -270,11 +270,14 @@ class CalibrationDialog(QDialog):
         col.addWidget(self.table, 1)
 
         files = QHBoxLayout()
+        self.lens_button = QPushButton("Lens…", side)
+        self.lens_button.setToolTip("Lens-distortion model from `sorter-calibrate lens`")
         self.load_button = QPushButton("Load…", side)
         self.save_button = QPushButton("Save…", side)
         self.use_button = QPushButton("Use for sorting", side)
         self.close_button = QPushButton("Close", side)
-        for b in (self.load_button, self.save_button, self.use_button, self.close_button):
+        buttons = (self.lens_button, self.load_button, self.save_button, self.use_button)
+        for b in (*buttons, self.close_button):
             files.addWidget(b)
         col.addLayout(files)
         self.status = QLabel("", side)
@@ -319,6 +322,7 @@ class CalibrationDialog(QDialog):
         self.threshold.editingFinished.connect(self._model_changed)
         self.table.itemSelectionChanged.connect(self._refresh_layer)
         self.load_button.clicked.connect(self._ask_load)
+        self.lens_button.clicked.connect(self._ask_lens)
         self.save_button.clicked.connect(self._ask_save)
         self.use_button.clicked.connect(s.use_for_sorting)
         self.close_button.clicked.connect(self.close)
@@ -351,6 +355,11 @@ class CalibrationDialog(QDialog):
 
     def load_from(self, path: str | Path) -> bool:
         return self.session.load(path)
+
+    def _ask_lens(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Lens model", "", "Lens model (*.json)")
+        if path:
+            self.session.load_lens(path)
 
     def _ask_save(self) -> None:
         path, _ = QFileDialog.getSaveFileName(

@@ -11,6 +11,7 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QApplication
 
+from sorter_gui.calibration.lens import LensModel, save_lens
 from sorter_gui.calibration.store import load_calibration
 from sorter_gui.cell.calibration_session import CalibrationSession
 from sorter_gui.hardware.arm import Pose
@@ -152,7 +153,7 @@ def test_whole_workflow_on_the_simulated_cell(qtbot, dialog, services, cell_conf
     assert services.parts.world.tool_marker_visible is False
 
 
-def test_capture_and_refusals(qtbot, dialog, services, cell_config):
+def test_capture_lens_and_refusals(qtbot, dialog, services, cell_config, tmp_path):
     d, session = dialog, dialog.session
     arm = services.parts.arm
     # Capture at the current pose (the arm starts beside the view: no marker in sight).
@@ -171,6 +172,16 @@ def test_capture_and_refusals(qtbot, dialog, services, cell_config):
     expected = services.parts.camera.mapping().table_to_pixel([[220.0, 10.0]])[0]
     assert math.dist(pair.pixel, expected) < 1.0
     assert "needs at least 4" in d.summary.text()
+    # A lens model for another resolution is refused; one for this camera is used.
+    geometry = services.parts.camera.geometry
+    wrong = save_lens(
+        tmp_path / "wrong.json", LensModel(geometry.camera_matrix, [0] * 5, (640, 480))
+    )
+    assert not session.load_lens(wrong)
+    assert "wrong.json" in d.last_error and "640x480" in d.last_error
+    size = (services.parts.camera.width, services.parts.camera.height)
+    right = save_lens(tmp_path / "lens.json", LensModel(geometry.camera_matrix, [0] * 5, size))
+    assert session.load_lens(right) and session.lens is not None
     # Test mode without a fit is refused; with arm control off, moves are refused.
     session.test_pixel(600, 500)
     assert "needs a calibration" in d.last_error
