@@ -48,9 +48,10 @@ class ClassicParams:
     min_length_px: float = 24.0
     max_length_px: float = 190.0
     drcode_min_width_px: float = 22.0
-    split_erosion_px: float = 10.0  # most erosion (1280-wide px) tried to separate bodies
+    split_erosion_px: float = 12.0  # most erosion (1280-wide px) tried to separate bodies
     split_min_core_px: float = 60.0  # smallest core area (1280-wide px²) that counts as a part
-    split_min_length_px: float = 50.0  # every piece of a split must be at least this long
+    split_min_length_px: float = 36.0
+    split_on_distance: bool = True  # every piece of a split must be at least this long
     saturation_min: int = 70
     colour_min_strength: float = 2.5  # only pixels this far from the background give colour
 
@@ -180,7 +181,12 @@ class ClassicDetector(Detector):
         markers[region == 0] = 1
         for n, i in enumerate(cores, start=2):
             markers[labels == i] = n
-        cv2.watershed(np.ascontiguousarray(crop), markers)
+        if self.params.split_on_distance:
+            dist = cv2.distanceTransform(region, cv2.DIST_L2, 3)
+            relief = 255 - np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255)
+            cv2.watershed(cv2.cvtColor(relief.astype(np.uint8), cv2.COLOR_GRAY2BGR), markers)
+        else:
+            cv2.watershed(np.ascontiguousarray(crop), markers)
         pieces = []
         for n in range(2, len(cores) + 2):
             piece = ((markers == n) & (region > 0)).astype(np.uint8) * 255
