@@ -393,3 +393,14 @@ def test_built_from_the_app_config(emulator: DobotEmulator) -> None:
         assert arm.port == emulator.port
     params = emulator.motion_params
     assert (params.xyz_velocity, params.jump_height) == (150.0, 30.0)
+
+
+def test_left_space_and_suction(emulator: DobotEmulator, dobot: DobotMagician) -> None:
+    assert dobot.queue_left_space() == emulator.queue_capacity
+    dobot.set_suction(True)
+    assert emulator.executed[-1].cmd is C.SUCTION_CUP
+    dobot.set_suction(False)
+    assert [f.params for f in emulator.received if f.cmd == C.SUCTION_CUP] == [
+        b"\x01\x01",
+        b"\x00\x00",
+    ]

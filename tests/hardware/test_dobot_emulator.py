@@ -163,3 +163,12 @@ def test_vanished_port_fails_the_client() -> None:
         client.serial.write(p.get(p.Cmd.POSE).encode())
         client.serial.read(10)
     client.close()
+
+
+def test_incremental_cartesian_modes_move_relative(raw: tuple[DobotEmulator, Raw]) -> None:
+    emu, client = raw
+    client.ask(p.queue_control(p.Cmd.QUEUE_START))
+    client.ask(p.ptp(p.PtpMode.MOVL_INC, 20, -10, -30, 5))
+    client.ask(p.ptp(p.PtpMode.JUMP_MOVL_XYZ, 250, 0, 0, 0))
+    wait_until(lambda: emu.current_index == 2, 1.0, "both moves")
+    assert [e.target for e in emu.executed] == [Pose(220, -10, 20, 5), Pose(250, 0, 0, 0)]

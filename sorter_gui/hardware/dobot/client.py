@@ -287,6 +287,21 @@ class DobotMagician(Arm):
         reply = self._require().request(p.get(p.Cmd.QUEUE_CURRENT_INDEX), generation=generation)
         return p.unpack_u64(reply.params)
 
+    def queue_left_space(self) -> int | None:
+        """Free slots in the firmware's command queue, or None where the firmware does not
+        answer GetQueuedCmdLeftSpace (not every version does)."""
+        try:
+            reply = self._require().request(p.get(p.Cmd.QUEUE_LEFT_SPACE), retries=0)
+        except NoReply:
+            return None
+        return p.unpack_u32(reply.params, "GetQueuedCmdLeftSpace")
+
+    def set_suction(self, on: bool) -> None:
+        """Switch a suction cup (the other end effector) on or off, queued, and wait."""
+        gen = self._begin()
+        frame = p.suction(True, on) if on else p.suction(False, False)
+        self._wait_for(self._enqueue(frame, 0.0, f"suction {'on' if on else 'off'}", gen), gen)
+
     def set_speed(self, speed_mm_s: float, acceleration_mm_s2: float | None = None) -> None:
         if not (math.isfinite(speed_mm_s) and speed_mm_s > 0):
             raise ValueError(f"set_speed: speed_mm_s must be > 0, got {speed_mm_s!r}")

@@ -35,7 +35,10 @@ PTP_MOVE_MODES = {
     p.PtpMode.MOVJ_XYZ: MoveMode.MOVJ,
     p.PtpMode.MOVL_XYZ: MoveMode.MOVL,
     p.PtpMode.JUMP_MOVL_XYZ: MoveMode.JUMP,
+    p.PtpMode.MOVL_INC: MoveMode.MOVL,  # Cartesian increments
+    p.PtpMode.MOVJ_XYZ_INC: MoveMode.MOVJ,
 }
+INCREMENTAL_MODES = frozenset({p.PtpMode.MOVL_INC, p.PtpMode.MOVJ_XYZ_INC})
 DEFAULT_HOME = Pose(200.0, 0.0, 50.0, 0.0)
 DEFAULT_LIMITS = ArmLimits()
 UNREACHABLE_ALARM = 0x11  # planning: inverse kinematics out of range
@@ -562,6 +565,9 @@ class DobotEmulator:
             s.alarms.add(0x01)
             return replace(base, status="alarm")
         target = Pose(x, y, z, r)
+        if mode_id in INCREMENTAL_MODES:
+            here = s.pose
+            target = Pose(here.x + x, here.y + y, here.z + z, wrap_degrees(here.r + r))
         mode = PTP_MOVE_MODES.get(p.PtpMode(mode_id)) if mode_id in PTP_MOVE_MODES else None
         problem = self.limits.violation(target)
         if mode is None or problem is not None:
