@@ -15,6 +15,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import math  # noqa: E402
+import statistics  # noqa: E402
 import time  # noqa: E402
 
 import cv2  # noqa: E402
@@ -23,15 +24,18 @@ from sorter_gui.hardware.arm import Pose  # noqa: E402
 from sorter_gui.sim import CameraMount, SimCamera, SimWorld, make_scene, synth_sample  # noqa: E402
 
 
-def camera_fps(width: int, height: int, frames: int, *, mode: str, k1: float = 0.0) -> float:
+def camera_frame_times(
+    width: int, height: int, frames: int, *, mode: str, k1: float = 0.0
+) -> list[float]:
     world = SimWorld(make_scene(0, 12), mount=CameraMount(k1=k1))
     camera = SimCamera(world, width, height, fps=None)
     camera.open()
     world.tool_marker_visible = mode == "marker"
     parts = list(world.parts)
     camera.grab()  # warm: background, sprites, remap tables
-    t0 = time.perf_counter()
+    times = []
     for i in range(frames):
+        t0 = time.perf_counter()
         a = 2 * math.pi * i / frames
         world.set_tool_pose(Pose(220 + 40 * math.cos(a), 40 * math.sin(a), -30.0, 30 * math.sin(a)))
         if mode == "parts change":  # a part leaves and comes back: the table layer is redone
@@ -40,16 +44,27 @@ def camera_fps(width: int, height: int, frames: int, *, mode: str, k1: float = 0
             else:
                 world.add_part(parts[(i - 1) % len(parts)])
         camera.grab()
-    took = time.perf_counter() - t0
+        times.append(time.perf_counter() - t0)
     camera.close()
-    return frames / took
+    return times
 
 
-def synth_ms(width: int, height: int, samples: int) -> float:
-    t0 = time.perf_counter()
+def synth_times(width: int, height: int, samples: int) -> list[float]:
+    times = []
     for seed in range(samples):
+        t0 = time.perf_counter()
         synth_sample(seed, width, height)
-    return (time.perf_counter() - t0) / samples * 1000
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def stats(times: list[float]) -> tuple[float, float, float]:
+    """(median ms, 90th percentile ms, frames/s at the median): medians resist the other
+    processes sharing the machine."""
+    ordered = sorted(times)
+    med = statistics.median(ordered)
+    p90 = ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))]
+    return med * 1000, p90 * 1000, 1.0 / med
 
 
 def main() -> None:
@@ -58,48 +73,46 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=20)
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    rows = []
-    for w, h in ((640, 512), (1280, 1024), (2448, 2050)):
-        rows.append(
-            (
-                f"{w}x{h}",
-                "SimCamera, tool moving",
-                f"{camera_fps(w, h, args.frames, mode='tool'):.0f} fps",
-            )
-        )
-    rows.append(
+    f = args.frames
+    cases = [
+        ("640x512", "SimCamera.grab, tool moving", camera_frame_times(640, 512, f, mode="tool")),
         (
             "1280x1024",
-            "SimCamera, tool + calibration marker",
-            f"{camera_fps(1280, 1024, args.frames, mode='marker'):.0f} fps",
-        )
-    )
-    rows.append(
+            "SimCamera.grab, tool moving",
+            camera_frame_times(1280, 1024, f, mode="tool"),
+        ),
+        (
+            "2448x2050",
+            "SimCamera.grab, tool moving",
+            camera_frame_times(2448, 2050, f, mode="tool"),
+        ),
         (
             "1280x1024",
-            "SimCamera, a part changes every frame",
-            f"{camera_fps(1280, 1024, args.frames, mode='parts change'):.0f} fps",
-        )
-    )
-    rows.append(
+            "SimCamera.grab, tool moving with calibration marker",
+            camera_frame_times(1280, 1024, f, mode="marker"),
+        ),
         (
             "1280x1024",
-            "SimCamera, lens distortion k1=-0.1",
-            f"{camera_fps(1280, 1024, args.frames, mode='tool', k1=-0.1):.0f} fps",
-        )
-    )
-    for w, h in ((640, 512), (1280, 1024)):
-        rows.append(
-            (
-                f"{w}x{h}",
-                "synth_sample (4-14 parts, all effects)",
-                f"{synth_ms(w, h, args.samples):.0f} ms/image",
-            )
-        )
-    print("| resolution | what | speed (1 core) |")
-    print("|---|---|---|")
-    for r in rows:
-        print(f"| {r[0]} | {r[1]} | {r[2]} |")
+            "SimCamera.grab, a part removed/added every frame",
+            camera_frame_times(1280, 1024, f, mode="parts change"),
+        ),
+        (
+            "1280x1024",
+            "SimCamera.grab, lens distortion k1=-0.1",
+            camera_frame_times(1280, 1024, f, mode="tool", k1=-0.1),
+        ),
+        ("640x512", "synth_sample, 4-14 parts, all effects", synth_times(640, 512, args.samples)),
+        (
+            "1280x1024",
+            "synth_sample, 4-14 parts, all effects",
+            synth_times(1280, 1024, args.samples),
+        ),
+    ]
+    print("| resolution | what | median ms | p90 ms | per second (median) |")
+    print("|---|---|---:|---:|---:|")
+    for res, what, times in cases:
+        med, p90, rate = stats(times)
+        print(f"| {res} | {what} | {med:.1f} | {p90:.1f} | {rate:.0f} |")
 
 
 if __name__ == "__main__":

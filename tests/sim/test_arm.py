@@ -206,3 +206,40 @@ def test_a_sorting_pass_with_the_camera_mapping_empties_the_table(seed: int) -> 
     assert world.bin_counts == counts and world.misses == 0
     for name, parts in world.bin_contents.items():
         assert all(p.category_name == name for p in parts)
+
+
+def test_camera_renders_while_the_arm_works_in_another_thread() -> None:
+    """The camera thread sees the tool move; the arm thread empties the table; no races."""
+    world = SimWorld(make_scene(3, 4))
+    camera = SimCamera(world, 640, 512, fps=None)
+    arm = _arm(world, time_scale=0.02)
+    mapping = camera.mapping()
+    labels = camera.annotations()
+    seen: list[Pose] = []
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def watch() -> None:
+        try:
+            with camera:
+                while not done.is_set():
+                    seen.append(camera.grab(timeout_s=1.0).meta["tool"])
+        except BaseException as exc:
+            errors.append(exc)
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    try:
+        for lab in labels:
+            x, y, w, h = lab.bbox_xywh
+            u, v = x + w / 2 - 0.5, y + h / 2 - 0.5
+            px, py = mapping.pixel_to_table([[u, v]])[0]
+            r = mapping.gripper_angle(u, v, lab.angle_deg)
+            drop = world.bins[CATEGORIES[lab.category]]
+            arm.pick_and_place(Pose(px, py, -50.0, r), Pose(*drop, 0.0), PickParams(dwell_s=0.1))
+    finally:
+        done.set()
+        watcher.join(5.0)
+    assert not errors and not watcher.is_alive()
+    assert world.parts == () and sum(world.bin_counts.values()) == 4
+    assert len({(p.x, p.y) for p in seen}) > 10  # the frames showed the arm on its way
