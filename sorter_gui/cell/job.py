@@ -139,6 +139,7 @@ class SortJob:
         self.arm_seconds = 0.0
         self.outcomes: list[PickOutcome] = []
         self.summary: dict[str, Any] = {}
+        self._external_stop = ""
 
     # --- control (any thread) ----------------------------------------------------------
 
@@ -229,7 +230,12 @@ class SortJob:
             else:
                 self._set_state(JobState.DONE, "table clear")
         except JobCancelled:
-            reason = "emergency stop" if self._estop.is_set() else "stopped by operator"
+            if self._estop.is_set():
+                reason = "emergency stop"
+            elif self._external_stop:
+                reason = f"arm stopped: {self._external_stop}"
+            else:
+                reason = "stopped by operator"
             self._set_state(JobState.STOPPED, reason)
         except Exception as exc:  # a fault: the job ends, the operator sees why
             log.exception("job faulted")
@@ -295,10 +301,10 @@ class SortJob:
                 self._arm.pick_and_place(task.pick_pose, task.drop_pose, params)
             except ArmLimitError as exc:
                 error = str(exc)
-            except ArmStopped:
-                if self._stop.is_set():
-                    raise JobCancelled from None
-                raise
+            except ArmStopped as exc:
+                if not self._stop.is_set():  # stopped from elsewhere (the arm panel, the pendant)
+                    self._external_stop = str(exc)
+                raise JobCancelled from None
             except ArmError:
                 raise
             finally:

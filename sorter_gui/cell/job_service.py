@@ -190,10 +190,11 @@ class JobService(QObject):
             self.job.stop()
 
     def estop(self) -> None:
-        """E-stop: the arm first (its own lane, this thread), then the job."""
-        self.arm.emergency_stop()
+        """E-stop: mark the job (so it reads the aborted motion as an e-stop), then stop the
+        arm through its own lane, in this thread, ahead of anything queued."""
         if self.job is not None:
             self.job.estop()
+        self.arm.emergency_stop()
 
     @Slot(object, str)
     def _on_state(self, state: JobState, reason: str) -> None:

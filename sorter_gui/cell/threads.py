@@ -5,10 +5,11 @@ Every thread started here is registered so tests can check that none is left run
 
 from __future__ import annotations
 
+import gc
 import logging
 import weakref
 
-from PySide6.QtCore import QObject, QThread
+from PySide6.QtCore import QObject, QThread, QTimer
 
 log = logging.getLogger(__name__)
 
@@ -47,3 +48,20 @@ def running_threads() -> list[str]:
         except RuntimeError:  # the C++ object is already gone
             continue
     return names
+
+
+def leaked_qt_objects() -> list[str]:
+    """Registered threads still running and QTimers (made from Python) still active; what a
+    test or a shut-down application must not leave behind."""
+    found = [f"thread '{name}' still running" for name in running_threads()]
+    for obj in gc.get_objects():
+        if isinstance(obj, QTimer):
+            try:
+                active = obj.isActive()
+            except RuntimeError:  # deleted on the C++ side
+                continue
+            if active:
+                parent = obj.parent()
+                owner = type(parent).__name__ if parent is not None else "no parent"
+                found.append(f"timer ({owner}, every {obj.interval()} ms) still active")
+    return found

@@ -22,6 +22,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.detector_service import DetectionResult
 from sorter_gui.cell.job import JobState, PickOutcome
 from sorter_gui.cell.services import CellServices
@@ -46,7 +47,6 @@ class MainWindow(QMainWindow):
         super().__init__(parent)
         self.services = s = services
         self.setWindowTitle("sorter — vision-guided sorting cell")
-        self.mapping = s.parts.mapping
         self.job_method = s.parts.config.planner.method
         self.last_problem: PlanProblem | None = None
         self.live_detections = True
@@ -116,7 +116,7 @@ class MainWindow(QMainWindow):
     def _wire(self) -> None:
         s = self.services
         s.camera.preview_ready.connect(self.view.set_preview)
-        s.camera.error.connect(lambda m: self.statusBar().showMessage(f"camera: {m}", 5000))
+        s.camera.error.connect(self.on_camera_error)
         s.detector.result_ready.connect(self.on_live_detections)
         s.log_bridge.record.connect(self.log_panel.append_record)
         s.job.detected.connect(self.on_job_detected)
@@ -127,8 +127,13 @@ class MainWindow(QMainWindow):
         s.job.finished.connect(self.on_job_finished)
         s.planner.generation.connect(self.on_compare_generation)
         s.planner.finished.connect(self.on_compare_finished)
-        s.planner.all_done.connect(lambda: self.plan_panel.compare_button.setEnabled(True))
+        s.planner.all_done.connect(self.on_compare_done)
         self.plan_panel.compare_requested.connect(self.compare_planners)
+
+    @property
+    def mapping(self) -> PlanarMapping:
+        """The calibration in use (the calibration dialog may replace it)."""
+        return self.services.parts.mapping
 
     def _pixels(self, xy: Any) -> np.ndarray:
         return self.mapping.table_to_pixel(np.asarray(xy, dtype=float).reshape(-1, 2))
@@ -145,6 +150,10 @@ class MainWindow(QMainWindow):
         )
 
     # --- live ---------------------------------------------------------------------------
+
+    @Slot(str)
+    def on_camera_error(self, message: str) -> None:
+        self.statusBar().showMessage(f"camera: {message}", 5000)
 
     def _set_live(self, on: bool) -> None:
         self.live_detections = on
@@ -235,6 +244,10 @@ class MainWindow(QMainWindow):
             self.plan_panel.plot.remove_run(name)
         self.services.planner.run(self.last_problem, ("ga", "ga-nn"))
 
+    @Slot()
+    def on_compare_done(self) -> None:
+        self.plan_panel.compare_button.setEnabled(True)
+
     @Slot(str, object)
     def on_compare_generation(self, method: str, stats: GenerationStats) -> None:
         self.plan_panel.plot.add_generation(_method_label(method), stats)
@@ -271,7 +284,8 @@ class MainWindow(QMainWindow):
     def open_calibration(self) -> None:
         from sorter_gui.widgets import calibration_dialog
 
-        dialog = calibration_dialog.CalibrationDialog(self.services, self)  # type: ignore[attr-defined]
+        dialog = calibration_dialog.CalibrationDialog(self.services, self)
+        dialog.finished.connect(self._show_bins)  # bins move with a new calibration
         dialog.finished.connect(dialog.deleteLater)
         dialog.open()
 

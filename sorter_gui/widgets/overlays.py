@@ -29,19 +29,25 @@ class _Layer(QGraphicsItem):
     def __init__(self) -> None:
         super().__init__()
         self._rect = QRectF(0, 0, 1, 1)
-        self._font_px = 20.0
 
     def set_frame_size(self, width: int, height: int) -> None:
         self.prepareGeometryChange()
         self._rect = QRectF(-width, -height, 3 * width, 3 * height)  # bins may lie outside
-        self._font_px = max(12.0, width / 70.0)
 
     def boundingRect(self) -> QRectF:
         return self._rect
 
-    def _font(self, scale: float = 1.0) -> QFont:
+    @staticmethod
+    def _px(painter: QPainter) -> float:
+        """Frame pixels per screen pixel at the current zoom (text and markers keep their
+        on-screen size whatever the zoom)."""
+        t = painter.worldTransform()
+        scale = math.hypot(t.m11(), t.m12())
+        return 1.0 / scale if scale > 0 else 1.0
+
+    def _font(self, painter: QPainter, screen_px: float) -> QFont:
         font = QFont()
-        font.setPixelSize(int(self._font_px * scale))
+        font.setPixelSize(max(1, round(screen_px * self._px(painter))))
         font.setBold(True)
         return font
 
@@ -59,7 +65,7 @@ class DetectionLayer(_Layer):
     def paint(
         self, painter: QPainter, option: QStyleOptionGraphicsItem, widget: QWidget | None = None
     ) -> None:
-        painter.setFont(self._font(0.8))
+        painter.setFont(self._font(painter, 11))
         for det in self.detections:
             color = category_color(CATEGORIES[det.category])
             x0, y0, x1, y1 = det.box_xyxy
@@ -134,7 +140,7 @@ class PlanLayer(_Layer):
         self, painter: QPainter, option: QStyleOptionGraphicsItem, widget: QWidget | None = None
     ) -> None:
         painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
-        painter.setFont(self._font())
+        painter.setFont(self._font(painter, 13))
         h = self.bin_half_px
         for name, (u, v) in self.bins.items():
             color = category_color(name)
@@ -152,7 +158,7 @@ class PlanLayer(_Layer):
             path.lineTo(*pick.bin_pixel)
         painter.setPen(_pen(PATH_COLOR, 1.5, Qt.PenStyle.DashLine))
         painter.drawPath(path)
-        r = self._font_px * 0.9
+        r = 10 * self._px(painter)
         for pick in self.picks:
             finished = pick.status in ("done", "picked")
             color = DONE_COLOR if finished else category_color(pick.category)

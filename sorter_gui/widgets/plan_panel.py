@@ -31,7 +31,7 @@ class ConvergencePlot(pg.PlotWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent, background="w")
         self.setLabel("bottom", "generation")
-        self.setLabel("left", "path length", units="mm")
+        self.setLabel("left", "path length (mm)")
         self.showGrid(x=True, y=True, alpha=0.3)
         self.addLegend(offset=(-10, 10))
         self.runs: dict[str, dict[str, list[float]]] = {}

@@ -1,0 +1,159 @@
+"""The sorting job on the real simulated cell, run directly (no Qt threads)."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from sorter_gui.cell.job import JobEvents, JobState, PickOutcome, SortJob
+from sorter_gui.cell.job_cli import DirectArm, direct_capture
+from sorter_gui.cell.planner_service import plan_function
+from sorter_gui.cell.records import JobRecords
+from sorter_gui.cell.testing import job_budget_s, pick_seconds
+from sorter_gui.hardware.arm import PickParams, Pose
+
+
+class Recorder(JobEvents):
+    def __init__(self) -> None:
+        self.states: list[JobState] = []
+        self.picks: list[PickOutcome] = []
+        self.generations = 0
+        self.first_pick = threading.Event()
+        self.paused = threading.Event()
+
+    def state_changed(self, state, reason):
+        self.states.append(state)
+        if state == JobState.PAUSED:
+            self.paused.set()
+
+    def generation(self, round, stats):
+        self.generations += 1
+
+    def pick_changed(self, outcome):
+        self.picks.append(outcome)
+        if outcome.status == "picking":
+            self.first_pick.set()
+
+
+def make_job(parts, events, arm=None, records=None):
+    return SortJob(
+        parts.job_settings(),
+        capture=direct_capture(parts.camera),
+        detect=parts.detector.detect,
+        plan_fn=plan_function(parts.config.planner),
+        arm=arm or DirectArm(parts.arm),
+        events=events,
+        records=records,
+    )
+
+
+@pytest.fixture
+def cell(parts):
+    parts.camera.open()
+    parts.arm.connect()
+    yield parts
+    parts.arm.close()
+    parts.camera.close()
+
+
+def test_job_empties_the_table_and_records_it(cell, config):
+    n = len(cell.world.parts)
+    assert n == config.sim.parts
+    records = JobRecords(config.job.records)
+    events = Recorder()
+    summary = make_job(cell, events, records=records).run()
+    assert cell.world.parts == ()
+    assert summary["state"] == "done" and summary["reason"] == "table clear"
+    assert summary["parts_found"] == n and summary["parts_left"] == 0
+    assert summary["picks"] == {"done": n, "failed": 0, "retried": 0}
+    assert sum(c["found"] for c in summary["per_category"].values()) == n
+    assert sum(sum(c["by_direction"].values()) for c in summary["per_category"].values()) == n
+    assert 0 < summary["path_mm"]["planned"] <= summary["path_mm"]["detection_order"] + 1e-6
+    assert set(summary["phase_seconds"]) == {
+        "capturing",
+        "detecting",
+        "planning",
+        "picking",
+        "verifying",
+    }
+    assert events.generations > 0
+    assert events.states[0] == JobState.CAPTURING and events.states[-1] == JobState.DONE
+    assert sum(cell.world.bin_counts.values()) == n
+    assert [p.status for p in records.picks(summary["job_id"])] == ["done"] * n
+    assert records.job(summary["job_id"])["state"] == "done"
+
+
+class SkipFirst(DirectArm):
+    """Leaves the first part where it is (as a slipped grasp would), then behaves."""
+
+    def __init__(self, arm) -> None:
+        super().__init__(arm)
+        self.skipped = False
+
+    def pick_and_place(self, pick: Pose, drop: Pose, params: PickParams) -> None:
+        if not self.skipped:
+            self.skipped = True
+            return
+        super().pick_and_place(pick, drop, params)
+
+
+def test_a_missed_part_is_retried(cell):
+    n = len(cell.world.parts)
+    summary = make_job(cell, Recorder(), arm=SkipFirst(cell.arm)).run()
+    assert cell.world.parts == ()
+    assert summary["parts_left"] == 0
+    assert summary["picks"] == {"done": n, "failed": 1, "retried": 1}
+    assert summary["retry_rounds"] == 1
+
+
+def test_pause_resume_and_stop(cell, config):
+    events = Recorder()
+    job = make_job(cell, events)
+    job.pause()  # takes effect before the first pick
+    result: dict = {}
+    runner = threading.Thread(target=lambda: result.update(job.run()))
+    runner.start()
+    assert events.paused.wait(job_budget_s(cell.arm, config, 0))
+    parts_before = len(cell.world.parts)
+    # while paused nothing moves (waiting the time of two picks)
+    assert not runner.join(2 * pick_seconds(cell.arm, config)) and runner.is_alive()
+    assert len(cell.world.parts) == parts_before
+    job.resume()
+    assert events.first_pick.wait(10)
+    job.stop()
+    runner.join(job_budget_s(cell.arm, config, 2))
+    assert not runner.is_alive()
+    assert result["state"] == "stopped" and result["reason"] == "stopped by operator"
+    assert 0 < len(cell.world.parts) < parts_before  # the current pick finished, no more
+
+
+def test_estop_aborts_the_current_motion(cell, config):
+    events = Recorder()
+    job = make_job(cell, events)
+    result: dict = {}
+    runner = threading.Thread(target=lambda: result.update(job.run()))
+    runner.start()
+    assert events.first_pick.wait(job_budget_s(cell.arm, config, 0))
+    cell.arm.emergency_stop()  # the e-stop lane: straight to the driver
+    job.estop()
+    runner.join(pick_seconds(cell.arm, config) + 5)
+    assert not runner.is_alive()
+    assert result["state"] == "stopped" and result["reason"] == "emergency stop"
+    assert len(cell.world.parts) >= len(events.picks) - 1
+
+
+def test_a_broken_camera_faults_the_job(cell):
+    def broken(after_s):
+        raise TimeoutError("no camera frame within 0.1 s")
+
+    job = SortJob(
+        cell.job_settings(),
+        broken,
+        cell.detector.detect,
+        plan_function(cell.config.planner),
+        DirectArm(cell.arm),
+    )
+    summary = job.run()
+    assert summary["state"] == "faulted"
+    assert "no camera frame" in summary["reason"]

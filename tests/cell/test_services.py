@@ -1,0 +1,171 @@
+"""The cell's Qt services on the real simulated cell: threads, signals, latest-frame-only,
+the e-stop lane and cooperative cancellation."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from sorter_gui.cell.arm_service import ArmService
+from sorter_gui.cell.camera_service import CameraService
+from sorter_gui.cell.detector_service import DetectorService
+from sorter_gui.cell.planner_service import PlannerService
+from sorter_gui.cell.testing import pick_seconds
+from sorter_gui.config import PlannerConfig
+from sorter_gui.hardware.arm import ArmError, ArmStopped, GripperState, PickParams, Pose
+from sorter_gui.planning import PlanItem, PlanProblem
+from sorter_gui.vision.detection import Detector
+
+
+@pytest.fixture
+def camera(parts):
+    service = CameraService(parts.camera, preview_width=640)
+    yield service
+    service.stop()
+
+
+def test_camera_service_delivers_previews_at_the_camera_rate(qtbot, camera, config):
+    previews = []
+    camera.preview_ready.connect(previews.append)
+    camera.start()
+    frame_s = 1.0 / config.camera.fps
+    qtbot.waitUntil(lambda: len(previews) >= 10, timeout=int(1000 * (20 * frame_s + 5)))
+    p = previews[-1]
+    assert p.image.shape[1] == 640 and p.scale == pytest.approx(640 / p.frame_width)
+    assert [q.frame_id for q in previews] == sorted({q.frame_id for q in previews})
+    later = camera.capture_after(time.monotonic(), timeout_s=5)
+    assert later.frame_id > p.frame_id and later.width == p.frame_width
+    camera.stop()
+    assert not camera.running
+    with pytest.raises(RuntimeError, match="not running"):
+        camera.capture_after(0.0)
+
+
+class SlowDetector(Detector):
+    """The real classical detector, slowed down so frames pile up behind it."""
+
+    def __init__(self, inner: Detector, delay_s: float) -> None:
+        self.inner, self.delay_s = inner, delay_s
+        self.calls = 0
+
+    def detect(self, image):
+        self.calls += 1
+        time.sleep(self.delay_s)  # stands in for a slow model, in the detector's own thread
+        return self.inner.detect(image)
+
+
+def test_detector_runs_on_the_latest_frame_only(qtbot, parts, camera, config):
+    slow = SlowDetector(parts.detector, delay_s=0.3)
+    detector = DetectorService(slow)
+    results = []
+    detector.result_ready.connect(results.append)
+    camera.add_frame_listener(detector.submit)
+    detector.start()
+    camera.start()
+    try:
+        qtbot.waitUntil(lambda: len(results) >= 3, timeout=15_000)
+        camera.stop()
+        assert detector._worker.skipped > 0  # frames came faster than detections: dropped
+        assert len(results[-1].detections) == config.sim.parts
+        assert results[-1].latency_s >= 0.3
+        ids = [r.frame_id for r in results]
+        assert ids == sorted(ids)
+    finally:
+        detector.stop()
+
+
+@pytest.fixture
+def arm(parts):
+    service = ArmService(parts.arm, poll_interval_s=0.05)
+    yield service
+    service.stop()
+
+
+def test_operator_commands_need_control_and_poses_stream(qtbot, arm, parts):
+    with qtbot.waitSignal(arm.connected_changed, timeout=5000):
+        arm.start()
+    qtbot.waitUntil(lambda: arm.last_pose is not None, timeout=5000)
+    refused = arm.home()
+    with pytest.raises(ArmError, match="not enabled"):
+        refused.result(1)
+    arm.set_control_enabled(True)
+    start = parts.arm.pose()
+    arm.jog(0.0, 10.0, 0.0, 0.0).result(10)
+    assert parts.arm.pose().y == pytest.approx(start.y + 10.0)
+    arm.set_gripper(GripperState.OPEN).result(5)
+    qtbot.waitUntil(
+        lambda: arm.last_pose is not None and arm.last_pose.y == pytest.approx(start.y + 10.0),
+        timeout=5000,
+    )
+
+
+def test_estop_overtakes_queued_commands(qtbot, arm, parts, config):
+    with qtbot.waitSignal(arm.connected_changed, timeout=5000):
+        arm.start()
+    lane = arm.lane()
+    task = parts.world.parts[0]
+    bin_xyz = parts.world.bins[task.category_name]
+    pick = Pose(*task.center, config.arm.table_z_mm, 0.0)
+    drop = Pose(*bin_xyz, 0.0)
+    params = PickParams(config.arm.table_z_mm, config.arm.approach_z_mm, bin_xyz[2], 0.3)
+    errors: list[BaseException] = []
+
+    def job() -> None:
+        for _ in range(3):
+            try:
+                lane.pick_and_place(pick, drop, params)
+            except BaseException as exc:  # collected for the asserts
+                errors.append(exc)
+
+    queued = [arm.call(lambda a: a.pose(), "queued read", operator=False) for _ in range(3)]
+    runner = threading.Thread(target=job)
+    runner.start()
+    qtbot.waitUntil(lambda: parts.arm.moves > 0, timeout=5000)
+    t0 = time.monotonic()
+    arm.emergency_stop()
+    runner.join(pick_seconds(parts.arm, config) + 5)
+    assert not runner.is_alive()
+    assert time.monotonic() - t0 < pick_seconds(parts.arm, config)
+    assert len(errors) == 3 and all(isinstance(e, ArmStopped) for e in errors)
+    assert all(q.done() for q in queued)
+    assert arm.estopped
+    with pytest.raises(ArmStopped, match="emergency stop is active"):
+        arm.call(lambda a: a.pose(), "after", operator=False).result(1)
+    arm.reset_estop()
+    assert arm.call(lambda a: a.pose(), "after reset", operator=False).result(5) is not None
+
+
+def _problem(n: int = 25) -> PlanProblem:
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    items = tuple(
+        PlanItem(f"p{i}", tuple(rng.uniform(150, 300, 2)), (200.0, 150.0 if i % 2 else -150.0))
+        for i in range(n)
+    )
+    return PlanProblem(start=(200.0, -150.0), items=items)
+
+
+def test_planner_service_streams_both_methods_and_cancels(qtbot):
+    planner = PlannerService(PlannerConfig(generations=40, patience=40))
+    planner.start()
+    try:
+        gens: dict[str, int] = {}
+        finished = {}
+        planner.generation.connect(lambda m, s: gens.__setitem__(m, gens.get(m, 0) + 1))
+        planner.finished.connect(lambda m, r: finished.__setitem__(m, r))
+        with qtbot.waitSignal(planner.all_done, timeout=30_000):
+            planner.run(_problem(), ("ga", "ga-nn"))
+        assert set(finished) == {"ga", "ga-nn"}
+        assert gens["ga"] == len(finished["ga"].history) and gens["ga-nn"] > 0
+        planner.config = PlannerConfig(generations=100_000, patience=100_000)
+        finished.clear()
+        with qtbot.waitSignal(planner.all_done, timeout=30_000):
+            planner.run(_problem(), ("ga",))
+            qtbot.waitUntil(lambda: gens["ga"] > 60, timeout=10_000)
+            planner.cancel()
+        assert finished["ga"].cancelled
+    finally:
+        planner.stop()

@@ -1,0 +1,158 @@
+"""The operator window on the simulated cell, driven as an operator would (button clicks)."""
+
+from __future__ import annotations
+
+import pytest
+from PySide6.QtCore import Qt
+
+from sorter_gui.cell.job import JobState
+from sorter_gui.cell.testing import job_budget_s, pick_seconds
+from sorter_gui.config import load_app_config
+
+
+def ms(seconds: float) -> int:
+    return int(seconds * 1000)
+
+
+def frame_timeout(config) -> int:
+    return ms(30 / config.camera.fps + 10)  # 30 frame periods, plus start-up on a busy machine
+
+
+def test_window_shows_frames_and_live_overlays(qtbot, window, services, cell_config):
+    view = window.view
+    qtbot.waitUntil(lambda: view.frames_shown >= 5, timeout=frame_timeout(cell_config))
+    assert view.pixmap_item.pixmap().width() == 640
+    assert view.pixmap_item.scale() == pytest.approx(services.parts.camera.width / 640)
+    qtbot.waitUntil(
+        lambda: len(view.detection_layer.detections) == cell_config.sim.parts, timeout=15_000
+    )
+    assert set(view.plan_layer.bins) == {"stabilivolt", "drcode", "inductance"}
+    qtbot.waitUntil(lambda: "fps" in window.status_labels["camera"].text(), timeout=2000)
+    image = window.grab().toImage()
+    assert image.width() > 0 and not image.isNull()
+
+
+def test_full_job_empties_the_table(qtbot, window, services, cell_config):
+    arm = services.parts.arm
+    n = len(services.parts.world.parts)
+    qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
+    with qtbot.waitSignal(
+        services.job.finished, timeout=ms(job_budget_s(arm, cell_config, n))
+    ) as blocker:
+        qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
+    summary = blocker.args[0]
+    assert summary["state"] == "done" and summary["parts_left"] == 0
+    assert services.parts.world.parts == ()
+    table = window.plan_panel.table
+    assert table.rowCount() == n
+    assert {table.item(r, 5).text() for r in range(n)} == {"done"}
+    assert len(window.view.plan_layer.picks) == n
+    assert window.job_panel.progress.value() == n
+    assert window.plan_panel.plot.runs  # the job's GA run was plotted
+    assert window.job_panel.start_button.isEnabled()
+    assert services.records is not None
+    assert services.records.job(summary["job_id"])["state"] == "done"
+
+
+def _start_and_wait_for_picking(qtbot, window, services, cell_config):
+    qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
+    qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(
+        lambda: services.job.state == JobState.PICKING,
+        timeout=ms(job_budget_s(services.parts.arm, cell_config, 0)),
+    )
+
+
+def test_pause_and_resume_mid_job(qtbot, window, services, cell_config):
+    arm = services.parts.arm
+    world = services.parts.world
+    n = len(world.parts)
+    _start_and_wait_for_picking(qtbot, window, services, cell_config)
+    qtbot.mouseClick(window.job_panel.pause_button, Qt.MouseButton.LeftButton)
+    assert window.job_panel.pause_button.text() == "Resume"
+    qtbot.waitUntil(
+        lambda: services.job.state == JobState.PAUSED,
+        timeout=ms(2 * pick_seconds(arm, cell_config) + 5),
+    )
+    left = len(world.parts)
+    assert left < n or left == n  # the pick under way finished
+    qtbot.wait(ms(2 * pick_seconds(arm, cell_config)))  # two picks' time: nothing moves
+    assert len(world.parts) == left
+    assert window.job_panel.state_label.text() == "paused"
+    with qtbot.waitSignal(services.job.finished, timeout=ms(job_budget_s(arm, cell_config, n))):
+        qtbot.mouseClick(window.job_panel.pause_button, Qt.MouseButton.LeftButton)
+    assert services.job.summary["state"] == "done"
+    assert world.parts == ()
+
+
+def test_estop_mid_job(qtbot, window, services, cell_config):
+    arm = services.parts.arm
+    _start_and_wait_for_picking(qtbot, window, services, cell_config)
+    qtbot.waitUntil(lambda: arm.moves > 0, timeout=5000)
+    with qtbot.waitSignal(services.job.finished, timeout=ms(pick_seconds(arm, cell_config) + 5)):
+        qtbot.mouseClick(window.job_panel.estop_button, Qt.MouseButton.LeftButton)
+    assert services.job.summary["state"] == "stopped"
+    assert services.job.summary["reason"] == "emergency stop"
+    assert services.arm.estopped
+    assert world_left(services) > 0
+    window.update_status()
+    assert "E-STOP" in window.status_labels["arm"].text()
+    # a new job is refused until the operator resets the e-stop
+    assert services.job.start() is False
+    window.tabs.setCurrentWidget(window.arm_panel)
+    assert window.arm_panel.reset_estop_button.isEnabled()
+    qtbot.mouseClick(window.arm_panel.reset_estop_button, Qt.MouseButton.LeftButton)
+    assert not services.arm.estopped
+
+
+def world_left(services) -> int:
+    return len(services.parts.world.parts)
+
+
+def test_planner_comparison_updates_the_plot(qtbot, window, services, cell_config):
+    n = len(services.parts.world.parts)
+    qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
+    assert not window.plan_panel.compare_button.isEnabled()  # nothing planned yet
+    services.job.start()
+    qtbot.waitUntil(lambda: window.last_problem is not None, timeout=20_000)
+    services.job.stop()
+    qtbot.waitUntil(
+        lambda: not services.job.running,
+        timeout=ms(job_budget_s(services.parts.arm, cell_config, 1)),
+    )
+    plot = window.plan_panel.plot
+    qtbot.waitUntil(lambda: window.plan_panel.compare_button.isEnabled(), timeout=5000)
+    with qtbot.waitSignal(services.planner.all_done, timeout=60_000):
+        qtbot.mouseClick(window.plan_panel.compare_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(
+        lambda: plot.curve_points("GA") > 1 and plot.curve_points("NN-seeded GA") > 1,
+        timeout=2000,
+    )
+    assert len(window.last_problem.items) == n
+    assert len(plot.runs["GA"]["best"]) == plot.curve_points("GA")
+
+
+def test_bad_settings_are_refused_good_ones_saved(qtbot, window, services, tmp_path):
+    dialog = window.open_settings()
+    dialog.set_value("arm", "speed_mm_s", "-5")
+    dialog.set_value("detector", "kind", "classic")
+    dialog.save()
+    assert dialog.isVisible()
+    assert "arm.speed_mm_s" in dialog.error_label.text()
+    assert not (tmp_path / "cell.toml").exists()
+    dialog.set_value("arm", "speed_mm_s", "150")
+    dialog.set_value("bins.drcode", "x_mm", "900")
+    dialog.set_value("bins.drcode", "y_mm", "0")
+    dialog.save()
+    assert "bins.drcode" in dialog.error_label.text() and "reach" in dialog.error_label.text()
+    dialog.set_value("bins.drcode", "x_mm", "")
+    dialog.set_value("bins.drcode", "y_mm", "")
+    dialog.set_value("planner", "generations", "abc")
+    dialog.save()
+    assert "planner.generations" in dialog.error_label.text()
+    dialog.set_value("planner", "generations", "120")
+    dialog.save()
+    assert not dialog.isVisible()
+    saved = load_app_config(tmp_path / "cell.toml")
+    assert saved.arm.speed_mm_s == 150 and saved.planner.generations == 120
+    assert services.planner.config.generations == 120  # planner settings apply at once
