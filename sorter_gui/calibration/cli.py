@@ -46,16 +46,23 @@ class UsageError(ValueError):
     """Bad command-line input; printed as one line."""
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(part) for part in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected WIDTHxHEIGHT, e.g. 1280x1024, got {text!r}"
-        ) from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive size, got {text!r}")
-    return w, h
+def _pair(what: str, example: str):
+    def parse(text: str) -> tuple[int, int]:
+        try:
+            a, b = (int(part) for part in text.lower().split("x"))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected {what}, e.g. {example}, got {text!r}"
+            ) from None
+        if a <= 0 or b <= 0:
+            raise argparse.ArgumentTypeError(f"expected positive {what}, got {text!r}")
+        return a, b
+
+    return parse
+
+
+_size = _pair("WIDTHxHEIGHT", "1280x1024")
+_pattern = _pair("COLSxROWS (inner corners)", "9x6")
 
 
 def _identity_args(p: argparse.ArgumentParser) -> None:
@@ -100,7 +107,7 @@ def _parser() -> argparse.ArgumentParser:
 
     lens = sub.add_parser("lens", help="lens-distortion model from checkerboard images")
     lens.add_argument("images", nargs="+", type=Path)
-    lens.add_argument("--pattern", type=_size, required=True, metavar="COLSxROWS",
+    lens.add_argument("--pattern", type=_pattern, required=True, metavar="COLSxROWS",
                       help="inner corners of the checkerboard, e.g. 9x6")  # fmt: skip
     lens.add_argument("--square-mm", type=float, required=True, help="checker square size")
     lens.add_argument("--out", type=Path, required=True)

@@ -97,3 +97,39 @@ def test_console_script_exits_non_zero_without_traceback(tmp_path: Path) -> None
         timeout=60,
     )
     assert result.returncode == 1 and "not found" in result.stderr
+
+
+def test_lens_from_checkerboard_images_then_fit_with_it(tmp_path: Path, capsys) -> None:
+    import cv2
+    from test_lens import BOARD_POSES, PATTERN, SQUARE_MM, ideal_of_observed, render_board
+
+    ideal = ideal_of_observed.__wrapped__()  # the fixture's function, called directly
+    images = []
+    for i, (rvec, tvec) in enumerate(BOARD_POSES):
+        path = tmp_path / f"board{i}.png"
+        cv2.imwrite(str(path), render_board(ideal, rvec, tvec))
+        images.append(str(path))
+    lens = tmp_path / "lens.json"
+    pattern = f"{PATTERN[0]}x{PATTERN[1]}"
+    args = [
+        "lens",
+        *images,
+        "--pattern",
+        pattern,
+        "--square-mm",
+        str(SQUARE_MM),
+        "--out",
+        str(lens),
+    ]
+    assert main(args) == 0
+    assert "reprojection RMS" in capsys.readouterr().out
+    assert json.loads(lens.read_text())["image_size"] == [640, 480]
+    px = grid_pixels(3, 3) / 2  # the lens is for 640x480 images
+    pts = points_file(tmp_path, px)
+    assert main(["fit", str(pts), "--out", str(tmp_path / "cal.json"), "--lens", str(lens)]) == 0
+    doc = json.loads((tmp_path / "cal.json").read_text())
+    assert doc["model"]["lens"]["image_size"] == [640, 480]
+    with pytest.raises(SystemExit) as exit_info:  # argparse: usage line and exit status 2
+        main(["lens", images[0], "--pattern", "bad", "--square-mm", "5", "--out", "x"])
+    assert exit_info.value.code == 2
+    assert "expected COLSxROWS" in capsys.readouterr().err

@@ -189,3 +189,15 @@ def test_capture_lens_and_refusals(qtbot, dialog, services, cell_config, tmp_pat
     with qtbot.waitSignal(session.error, timeout=5000):
         session.visit_grid(3, 3)
     assert "arm control is not enabled" in d.last_error
+
+
+def test_the_main_window_opens_the_dialog_for_its_cell(qtbot, window, services):
+    window.open_calibration()
+    dialogs = window.findChildren(CalibrationDialog)
+    assert len(dialogs) == 1
+    d = dialogs[0]
+    assert d.isVisible() and d.session.camera is services.camera
+    assert d.session.camera_identity.width == services.parts.camera.width
+    qtbot.waitUntil(lambda: d.view.frames_shown > 0, timeout=15_000)
+    d.close()
+    assert not d.session.running
