@@ -278,6 +278,8 @@ def test_vanished_port_is_a_clear_error_not_a_hang(
         dobot.pose()
     with pytest.raises(ArmError):
         dobot.move_to(Pose(250.0, 0.0, 0.0, 0.0))
+    with pytest.raises(PortLost):
+        dobot.emergency_stop()  # loud, never silently "done"
     assert time.monotonic() - started < 1.0
 
 

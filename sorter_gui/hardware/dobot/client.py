@@ -53,7 +53,7 @@ GRIPPER_BYTES = {
 DEFAULT_LIMITS = ArmLimits()
 DEFAULT_HOME = Pose(200.0, 0.0, 50.0, 0.0)
 DEFAULT_PICK = PickParams()
-HOMING_EXTRA_S = 4.0  # homing runs a slow search the motion model does not cover
+HOMING_EXTRA_S = 25.0  # homing runs a slow search the motion model does not cover
 FORCE_STOP_AND_CLEAR = (
     p.queue_control(p.Cmd.QUEUE_FORCE_STOP).encode() + p.queue_control(p.Cmd.QUEUE_CLEAR).encode()
 )
@@ -609,6 +609,10 @@ class DobotMagician(Arm):
         try:
             link.priority_request(p.queue_control(p.Cmd.QUEUE_FORCE_STOP))
             link.priority_request(p.queue_control(p.Cmd.QUEUE_CLEAR))
+        except ArmError as exc:
+            raise ArmError(
+                f"emergency stop written to {link.port} but not acknowledged: {exc}"
+            ) from None
         finally:
             self._wakeup.clear()
             self._reset_queue()

@@ -29,6 +29,7 @@ from sorter_gui.hardware.dobot import protocol as p
 log = logging.getLogger(__name__)
 
 READ_SLICE_S = 0.01
+PRIORITY_LOCK_S = 0.5  # a write is bounded by write_timeout, a read by one slice
 
 
 class NoReply(ArmError):
@@ -163,8 +164,9 @@ class SerialLink:
         return self._request(frame, timeout_s, retries, gen, accept)
 
     def priority_request(self, frame: p.Frame, *, timeout_s: float | None = None) -> p.Frame:
-        """A request that no e-stop interrupts (the e-stop sequence itself)."""
-        return self._request(frame, timeout_s, None, None, None)
+        """A request that no e-stop interrupts (the e-stop sequence itself). It takes the I/O
+        slot with a short timeout: a transaction in flight gives up within one read slice."""
+        return self._request(frame, timeout_s, None, None, None, lock_timeout_s=PRIORITY_LOCK_S)
 
     def _request(
         self,
@@ -173,11 +175,13 @@ class SerialLink:
         retries: int | None,
         generation: int | None,
         accept: Callable[[p.Frame], bool] | None,
+        lock_timeout_s: float | None = None,
     ) -> p.Frame:
         timeout = self.timeout_s if timeout_s is None else timeout_s
         attempts = 1 if frame.is_queued else 1 + (self.retries if retries is None else retries)
         for attempt in range(attempts):
-            if not self._io_lock.acquire(timeout=timeout * attempts + 5.0):
+            wait = timeout * attempts + 5.0 if lock_timeout_s is None else lock_timeout_s
+            if not self._io_lock.acquire(timeout=wait):
                 raise ArmError(f"the arm port {self.port} is busy (no transaction slot)")
             try:
                 reply = self._transact(frame, timeout, generation, accept)
