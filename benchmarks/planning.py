@@ -26,9 +26,12 @@ import numpy as np
 
 from sorter_gui.fileio import atomic_write_bytes
 from sorter_gui.planning import plan
+from sorter_gui.planning.construct import nearest_neighbour, patched_assignment
 from sorter_gui.planning.exact import held_karp
 from sorter_gui.planning.ga import converged_at
 from sorter_gui.planning.instances import LAYOUTS, generate_instance
+from sorter_gui.planning.local_search import improve_order
+from sorter_gui.planning.planner import polish_kicks
 from sorter_gui.planning.problem import CostModel
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -141,6 +144,16 @@ def families(sizes: dict[int, tuple[int, float]]) -> tuple[dict, str]:
                     result = plan(problem, method, seed=k)
                     results[method] = (result.length, time.perf_counter() - started)
                     bound = result.lower_bound
+                for label, construct in (
+                    ("nn+ls", nearest_neighbour),
+                    ("patch+ls", patched_assignment),
+                ):
+                    # ablation: one seed of the default mode, polished, without the GA around it
+                    started = time.perf_counter()
+                    _, length = improve_order(
+                        costs, construct(costs), np.random.default_rng(k), polish_kicks(n)
+                    )
+                    results[label] = (length, time.perf_counter() - started)
                 if n <= 12:
                     best_known = costs.length(held_karp(costs))
                 else:
@@ -174,7 +187,7 @@ def print_families(cells: dict, sizes: dict[int, tuple[int, float]]) -> list[str
     failures = []
     for layout in LAYOUTS:
         for n in sizes:
-            for method in (*METHODS, "exact", "ortools"):
+            for method in (*METHODS, "nn+ls", "patch+ls", "exact", "ortools"):
                 cell = cells.get((layout, n, method))
                 if cell is None:
                     continue

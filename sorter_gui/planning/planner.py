@@ -59,7 +59,7 @@ class PlanResult:
         return problem.ids(self.order)
 
 
-def _kicks_for(n: int) -> int:
+def polish_kicks(n: int) -> int:
     # perturbations per polish: enough to fix what the descent misses, bounded for large n
     return int(np.clip(200 // max(n, 1), 1, 10))
 
@@ -121,7 +121,7 @@ def plan(
     if method == "best":
         seeds = (nearest_neighbour(costs), patched_assignment(costs))
         polish_rng = np.random.default_rng(rng.integers(2**63))
-        kicks = _kicks_for(n)
+        kicks = polish_kicks(n)
 
         def improve(order: np.ndarray, length: float) -> tuple[np.ndarray, float]:
             return improve_order(costs, order, polish_rng, kicks)
