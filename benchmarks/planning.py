@@ -233,29 +233,27 @@ def convergence_plot(path: Path, n: int = 40, layout: str = "bins", seed: int = 
     import matplotlib.pyplot as plt
 
     problem = generate_instance(n, seed=seed, layout=layout)
-    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
+    fig, (ax_best, ax_mean) = plt.subplots(1, 2, figsize=(10, 4.2), dpi=110)
     for method, label, colour in (
         ("ga", "plain GA", "tab:red"),
         ("ga-nn", "NN-seeded GA (paper)", "tab:blue"),
     ):
         result = plan(problem, method, seed=0, generations=300, patience=300)
         gens = [h.generation for h in result.history]
-        ax.plot(gens, [h.best for h in result.history], color=colour, label=f"{label}: best")
-        ax.plot(
-            gens,
-            [h.mean for h in result.history],
-            color=colour,
-            alpha=0.35,
-            ls="--",
-            label=f"{label}: population mean",
-        )
+        ax_best.plot(gens, [h.best for h in result.history], color=colour, label=label)
+        ax_mean.plot(gens, [h.mean for h in result.history], color=colour, lw=0.8, label=label)
     best = plan(problem, "best", seed=0)
-    ax.axhline(best.length, color="tab:green", lw=1, label=f"default mode: {best.length:.0f} mm")
-    ax.axhline(best.lower_bound, color="k", lw=0.8, ls=":", label="assignment lower bound")
-    ax.set_xlabel("generation")
-    ax.set_ylabel("total path length (mm)")
-    ax.set_title(f"GA convergence, {n} parts, {layout} layout (cf. the paper's Fig. 8)")
-    ax.legend(fontsize=8)
+    ax_best.axhline(
+        best.length, color="tab:green", lw=1.2, ls="--", label=f"default mode ({best.length:.0f})"
+    )
+    ax_best.axhline(best.lower_bound, color="k", lw=0.8, ls=":", label="assignment lower bound")
+    ax_best.set_title("best of the population (cf. the paper's Fig. 8)")
+    ax_mean.set_title("population mean")
+    for ax in (ax_best, ax_mean):
+        ax.set_xlabel("generation")
+        ax.set_ylabel("total path length (mm)")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{n} parts, {layout} layout, population 60, seed 0")
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
