@@ -1,19 +1,23 @@
 """The classical baseline: OpenCV only, no learning.
 
-1. Background model: a wide median of the image (at 1/4 of the working size), so lighting
+1. Background model: a wide median of a 160-pixel-wide copy of the image, so lighting
    gradients, paper, foam and mats drop out while parts (narrower than half the kernel) stay.
 2. Foreground: the colour distance (CIE Lab, lightness down-weighted because shading and wood
    grain change mostly lightness) to that background, thresholded at a level set from the
    image's own spread of distances; rows/columns that are foreground almost end to end are a
    cutting mat's grid lines and are cleared.
-3. Contours → minimum-area rectangle: its long side gives the continuous angle and so the
+3. Touching parts: a region is eroded step by step (leads go first, then the seams between
+   bodies); when it falls into several sizeable cores, a watershed on the distance transform
+   grows them back into one region per part, kept only if every piece is part-sized.
+4. Contours → minimum-area rectangle: its long side gives the continuous angle and so the
    direction class; the axis-aligned extent of the contour is the box.
-4. Category by simple features: width across the long axis (a drum coil is twice as wide as
-   the axial parts) and the hue of the saturated body pixels (an inductor is green or blue,
-   a Zener diode orange glass or black).
+5. Category by simple features: the hue of the body pixels that stand out most from the
+   background (an inductor is green or blue) and the width across the long axis (a drum coil
+   is about twice as wide as a Zener diode's glass or black body).
 
-Parts that touch merge into one region and are reported as one; that is the baseline's known
-weakness, which DiffDDet does not share.
+Known weaknesses, which DiffDDet does not share: parts lying side by side or crossing often stay
+one region; a soft shadow on light paper widens the box; an orange body on orange wood loses
+its body pixels.
 """
 
 from __future__ import annotations
@@ -37,12 +41,11 @@ class ClassicParams:
     """Tuning, in pixels of a 1280-pixel-wide image (scaled to the actual width)."""
 
     work_width: int = 640  # images are processed at this width (or their own, if smaller)
-    background_width: int = 160  # the background model's width (px)
+    background_width: int = 160  # the background model's width (px), whatever the input
     background_kernel: int = 21  # its median kernel (odd)
     lightness_weight: float = 0.3
     min_threshold: float = 7.0  # Lab units
     spread_factor: float = 4.0  # threshold = median + factor x robust sigma of the distance
-    hysteresis: float = 1.0  # weak threshold as a fraction of the strong one
     grid_fraction: float = 0.3  # a row / column more foreground than this is a grid line
     min_area_px: float = 120.0  # at 1280 wide
     min_length_px: float = 24.0
@@ -50,8 +53,8 @@ class ClassicParams:
     drcode_min_width_px: float = 22.0
     split_erosion_px: float = 12.0  # most erosion (1280-wide px) tried to separate bodies
     split_min_core_px: float = 60.0  # smallest core area (1280-wide px²) that counts as a part
-    split_min_length_px: float = 36.0
-    split_on_distance: bool = True  # every piece of a split must be at least this long
+    split_min_length_px: float = 36.0  # every piece of a split must be at least this long
+    split_on_distance: bool = True  # watershed on the distance transform (else on colour)
     saturation_min: int = 70
     colour_min_strength: float = 2.5  # only pixels this far from the background give colour
 
@@ -67,27 +70,34 @@ class ClassicDetector(Detector):
 
     # ------------------------------------------------------------------ steps
     def foreground(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """(mask uint8 0/255, distance float32, working scale) for a BGR image."""
-        p = self.params
+        """(mask uint8 0/255, distance / threshold, working scale) for a BGR image; the mask
+        and distance are at the working size."""
+        small, scale = self._working_image(image)
+        mask, strength = self._foreground(small)
+        return mask, strength, scale
+
+    def _working_image(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         h, w = image.shape[:2]
-        scale = min(1.0, p.work_width / w)
-        small = (
-            cv2.resize(image, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
-            if scale < 1.0
-            else image
-        )
+        scale = min(1.0, self.params.work_width / w)
+        if scale >= 1.0:
+            return image, 1.0
+        size = (round(w * scale), round(h * scale))
+        return cv2.resize(image, size, interpolation=cv2.INTER_AREA), scale
+
+    def _foreground(self, small: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
         sh, sw = small.shape[:2]
         lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB)
-        # the background is modelled at 1/8 of a 1280-wide image's size, whatever the input
+        # the background model has a fixed width whatever the input, so its median kernel
+        # always spans the same share of the view (parts scale with the image too)
         bscale = p.background_width / sw
         tiny = cv2.resize(
             lab,
             (max(8, round(sw * bscale)), max(8, round(sh * bscale))),
             interpolation=cv2.INTER_AREA,
         )
-        k = p.background_kernel | 1
-        k = min(k, (min(tiny.shape[:2]) // 2) * 2 - 1) if min(tiny.shape[:2]) < k else k
-        bg_tiny = cv2.medianBlur(tiny, max(3, k))
+        largest_odd = (min(tiny.shape[:2]) - 1) | 1
+        bg_tiny = cv2.medianBlur(tiny, max(3, min(p.background_kernel | 1, largest_odd)))
         bg = cv2.resize(bg_tiny, (sw, sh), interpolation=cv2.INTER_LINEAR)
         diff = lab.astype(np.float32) - bg.astype(np.float32)
         diff[..., 0] *= p.lightness_weight
@@ -95,34 +105,22 @@ class ClassicDetector(Detector):
         med = float(np.median(dist))
         mad = float(np.median(np.abs(dist - med))) * 1.4826
         threshold = max(p.min_threshold, med + p.spread_factor * mad)
-        strong = (dist > threshold).astype(np.uint8)
-        weak = (dist > threshold * p.hysteresis).astype(np.uint8)
-        for m in (strong, weak):
-            m[m.mean(axis=1) > p.grid_fraction, :] = 0
-            m[:, m.mean(axis=0) > p.grid_fraction] = 0
-        # hysteresis: keep the weak pixels connected to strong ones (thin leads, soft edges)
-        count, labels = cv2.connectedComponents(weak, connectivity=8)
-        keep = np.zeros(count, bool)
-        keep[np.unique(labels[strong > 0])] = True
-        keep[0] = False
-        mask = keep[labels].astype(np.uint8)
+        mask = (dist > threshold).astype(np.uint8)
+        mask[mask.mean(axis=1) > p.grid_fraction, :] = 0
+        mask[:, mask.mean(axis=0) > p.grid_fraction] = 0
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-        return mask * 255, dist / max(threshold, 1e-6), scale
+        return mask * 255, dist / max(threshold, 1e-6)
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"ClassicDetector: expected (H, W, 3) uint8 BGR, got {image.shape}")
         p = self.params
         h, w = image.shape[:2]
-        mask, strength, scale = self.foreground(image)
+        small, scale = self._working_image(image)
+        mask, strength = self._foreground(small)
         res = w / 1280.0  # image-size factor for the pixel thresholds
         px = scale * res  # from "1280-wide pixels" to working pixels
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        small = (
-            cv2.resize(image, (mask.shape[1], mask.shape[0]), interpolation=cv2.INTER_AREA)
-            if scale < 1.0
-            else image
-        )
         hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
         detections = []
         for contour in contours:
