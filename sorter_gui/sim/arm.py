@@ -49,6 +49,35 @@ def segment_time(distance: float, speed: float, acceleration: float) -> float:
     return 2.0 * math.sqrt(distance / acceleration)
 
 
+def profile_distance(length: float, speed: float, acceleration: float, t: float) -> float:
+    """Distance covered after ``t`` seconds of a trapezoidal profile over ``length``."""
+    if length <= 0:
+        return 0.0
+    if length >= speed * speed / acceleration:
+        ramp = speed / acceleration
+        total = length / speed + ramp
+    else:
+        ramp = math.sqrt(length / acceleration)
+        total = 2 * ramp
+        speed = acceleration * ramp
+    t = min(max(t, 0.0), total)
+    if t < ramp:
+        return 0.5 * acceleration * t * t
+    if t > total - ramp:
+        return length - 0.5 * acceleration * (total - t) ** 2
+    return 0.5 * acceleration * ramp * ramp + speed * (t - ramp)
+
+
+def _along(points: list[Pose], legs: list[float], s: float, r: float) -> Pose:
+    for p, q, leg in zip(points, points[1:], legs, strict=False):
+        if s <= leg or q is points[-1]:
+            f = 0.0 if leg <= 0 else min(s / leg, 1.0)
+            return Pose(p.x + (q.x - p.x) * f, p.y + (q.y - p.y) * f, p.z + (q.z - p.z) * f,
+                        wrap_degrees(r))  # fmt: skip
+        s -= leg
+    return points[-1]
+
+
 class SimArm(Arm):
     """The simulated DOBOT. Blocking calls from one thread; ``emergency_stop``, ``stop``,
     ``pose`` and ``alarms`` from any thread."""
@@ -130,51 +159,57 @@ class SimArm(Arm):
     def home(self) -> None:
         self.move_to(self.home_pose, MoveMode.JUMP)
 
+    def _waypoints(self, start: Pose, target: Pose, mode: MoveMode) -> list[Pose]:
+        if mode != MoveMode.JUMP:
+            return [start, target]
+        top = min(max(start.z, target.z) + self.jump_height_mm, self.limits.max_z_mm)
+        return [start, start.with_z(top), target.with_z(top), target]
+
+    def _duration(self, points: list[Pose]) -> tuple[float, float]:
+        """(path length mm, unscaled seconds) of a move through ``points``."""
+        length = sum(p.distance_to(q) for p, q in itertools.pairwise(points))
+        turn = abs(wrap_degrees(points[-1].r - points[0].r))
+        seconds = max(
+            segment_time(length, self.speed_mm_s, self.acceleration_mm_s2),
+            turn / self.rotation_speed_deg_s,
+        )
+        return length, seconds
+
     def move_to(self, target: Pose, mode: MoveMode = MoveMode.JUMP) -> None:
         self.limits.check(target)  # before anything moves, even when not connected
         self._ready()
-        start = self.world.tool_pose
-        waypoints = [target]
-        if mode == MoveMode.JUMP:
-            top = min(max(start.z, target.z) + self.jump_height_mm, self.limits.max_z_mm)
-            lifted = [Pose(start.x, start.y, top, start.r), Pose(target.x, target.y, top, target.r)]
-            for p in lifted:
-                self.limits.check(p)
-            waypoints = [*lifted, target]
+        points = self._waypoints(self.world.tool_pose, target, mode)
+        for p in points[1:-1]:
+            self.limits.check(p)
         self._estop.clear()
         self._stop_after.clear()
         self.moves += 1
-        current = start
-        for point in waypoints:
-            self._travel(current, point)
-            current = point
+        self._follow(points)
         self._check_stop_after()
 
-    def _travel(self, a: Pose, b: Pose) -> None:
-        dist = a.distance_to(b)
-        turn = wrap_degrees(b.r - a.r)
-        duration = (
-            max(
-                segment_time(dist, self.speed_mm_s, self.acceleration_mm_s2),
-                abs(turn) / self.rotation_speed_deg_s,
-            )
-            * self.time_scale
-        )
+    def _follow(self, points: list[Pose]) -> None:
+        """Move along the polyline with one trapezoidal speed profile (a JUMP's corners are
+        blended, as the DOBOT's are); the rotation runs alongside."""
+        length, seconds = self._duration(points)
+        natural = segment_time(length, self.speed_mm_s, self.acceleration_mm_s2)
+        duration = seconds * self.time_scale
+        legs = [p.distance_to(q) for p, q in itertools.pairwise(points)]
+        start, end = points[0], points[-1]
+        turn = wrap_degrees(end.r - start.r)
         t0 = time.monotonic()
         while True:
             elapsed = time.monotonic() - t0
             f = 1.0 if duration <= 0 else min(elapsed / duration, 1.0)
-            pose = Pose(
-                a.x + (b.x - a.x) * f,
-                a.y + (b.y - a.y) * f,
-                a.z + (b.z - a.z) * f,
-                wrap_degrees(a.r + turn * f),
-            )
-            self._set_pose(pose if f < 1.0 else b)
             if f >= 1.0:
+                self._set_pose(end)
                 return
+            # time on the speed profile (stretched when the rotation takes longer)
+            s = profile_distance(length, self.speed_mm_s, self.acceleration_mm_s2, f * natural)
+            self._set_pose(_along(points, legs, s, start.r + turn * (s / length if length else f)))
             if self._estop.wait(min(self.update_interval_s, duration - elapsed)):
-                raise ArmStopped(f"emergency stop: motion to {b} aborted at {self.world.tool_pose}")
+                raise ArmStopped(
+                    f"emergency stop: motion to {end} aborted at {self.world.tool_pose}"
+                )
 
     def _set_pose(self, pose: Pose) -> None:
         self.world.set_tool_pose(pose)
@@ -257,14 +292,4 @@ class SimArm(Arm):
 
     def motion_time(self, a: Pose, b: Pose, mode: MoveMode = MoveMode.JUMP) -> float:
         """Seconds (scaled) the move a → b takes, for deriving test timeouts."""
-        points = [a, b]
-        if mode == MoveMode.JUMP:
-            top = min(max(a.z, b.z) + self.jump_height_mm, self.limits.max_z_mm)
-            points = [a, Pose(a.x, a.y, top, a.r), Pose(b.x, b.y, top, b.r), b]
-        total = 0.0
-        for p, q in itertools.pairwise(points):
-            total += max(
-                segment_time(p.distance_to(q), self.speed_mm_s, self.acceleration_mm_s2),
-                abs(wrap_degrees(q.r - p.r)) / self.rotation_speed_deg_s,
-            )
-        return total * self.time_scale
+        return self._duration(self._waypoints(a, b, mode))[1] * self.time_scale

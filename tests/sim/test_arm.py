@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 
@@ -243,3 +244,28 @@ def test_camera_renders_while_the_arm_works_in_another_thread() -> None:
     assert not errors and not watcher.is_alive()
     assert world.parts == () and sum(world.bin_counts.values()) == 4
     assert len({(p.x, p.y) for p in seen}) > 10  # the frames showed the arm on its way
+
+
+@pytest.mark.parametrize("length", [5.0, 150.0, 600.0])
+def test_speed_profile_is_continuous_and_ends_at_the_target(length: float) -> None:
+    from sorter_gui.sim.arm import profile_distance, segment_time
+
+    total = segment_time(length, 200.0, 200.0)
+    ts = [total * i / 400 for i in range(401)]
+    s = [profile_distance(length, 200.0, 200.0, t) for t in ts]
+    assert s[0] == 0.0 and s[-1] == pytest.approx(length)
+    steps = [b - a for a, b in itertools.pairwise(s)]
+    assert min(steps) >= 0.0
+    assert max(steps) <= 200.0 * total / 400 + 1e-9  # never faster than the set speed
+
+
+def test_a_jump_lifts_travels_high_and_descends() -> None:
+    world, _ = _one_part_world()
+    seen: list[Pose] = []
+    arm = _arm(world, time_scale=0.02, jump_height_mm=20.0, on_pose=seen.append)
+    arm.move_to(Pose(220.0, -60.0, -40.0, 0.0), MoveMode.MOVL)
+    seen.clear()
+    arm.move_to(Pose(220.0, 60.0, -40.0, 0.0), MoveMode.JUMP)
+    middle = [p for p in seen if -30.0 < p.y < 30.0]
+    assert middle and all(p.z == pytest.approx(-20.0) for p in middle)
+    assert max(p.z for p in seen) == pytest.approx(-20.0)
