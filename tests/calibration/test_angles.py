@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import camera_homography, grid_pixels, truth
+from calibration_truth import camera_homography, grid_pixels, truth
 
 from sorter_gui.calibration.angles import (
     direction_image_angle,

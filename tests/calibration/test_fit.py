@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import grid_pixels, table_error_mm, truth
+from calibration_truth import grid_pixels, table_error_mm, truth
 
 from sorter_gui.calibration.fit import CalibrationError, fit_planar
 

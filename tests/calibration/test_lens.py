@@ -5,7 +5,22 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import HEIGHT, WIDTH, grid_pixels, table_error_mm, truth
+from calibration_truth import (
+    BOARD_POSES,
+    DIST,
+    HEIGHT,
+    PATTERN,
+    SMALL,
+    SQUARE_MM,
+    WIDTH,
+    K,
+    grid_pixels,
+    ideal_of_observed,
+    render_board,
+    small_camera_matrix,
+    table_error_mm,
+    truth,
+)
 
 from sorter_gui.calibration.fit import fit_planar
 from sorter_gui.calibration.lens import (
@@ -20,10 +35,6 @@ from sorter_gui.calibration.lens import (
 )
 from sorter_gui.calibration.mapping import PlanarMapping, apply_homography
 
-PATTERN = (9, 6)
-SQUARE_MM = 20.0
-K = np.array([[1500.0, 0, 646.0], [0, 1500.0, 508.0], [0, 0, 1]])
-DIST = np.array([-0.18, 0.09, 0.0, 0.0, 0.0])
 POSES = [  # (rvec, tvec) of the board in front of the camera
     ((0.0, 0.0, 0.0), (-80.0, -50.0, 600.0)),
     ((0.35, 0.0, 0.1), (-120.0, -40.0, 550.0)),
@@ -79,55 +90,8 @@ def test_planar_fit_with_lens_correction_recovers_a_distorted_view(rng) -> None:
     assert np.abs(back - px).max() < 1e-4
 
 
-BOARD_POSES = [  # (rvec, tvec): board centres spread over a 640x480 view, tilted a little
-    (rvec, (cx - 80.0, cy - 50.0, 450.0))
-    for cx, cy, rvec in [
-        (0, 0, (0.0, 0.0, 0.0)),
-        (-75, -55, (0.15, 0.15, 0.1)),
-        (75, -55, (0.15, -0.2, -0.1)),
-        (-75, 55, (-0.15, 0.15, 0.3)),
-        (75, 55, (-0.2, -0.15, -0.2)),
-        (0, -60, (0.3, 0.0, 0.0)),
-        (-90, 0, (0.0, 0.3, 0.0)),
-        (90, 0, (0.0, -0.25, 0.8)),
-    ]
-]
-SMALL = (640, 480)
-
-
-def small_camera_matrix() -> np.ndarray:
-    k = K.copy()
-    k[:2] *= SMALL[0] / WIDTH
-    return k
-
-
-@pytest.fixture(scope="module")
-def ideal_of_observed() -> np.ndarray:
-    """Where the ideal pinhole camera sees each of 2x2 samples inside every pixel of the small
-    distorted view (so the rendered board is anti-aliased)."""
-    w, h = SMALL
-    offsets = (-0.25, 0.25)
-    uu, vv = np.meshgrid(np.arange(2 * w) / 2 + offsets[0], np.arange(2 * h) / 2 + offsets[0])
-    observed = np.column_stack([uu.ravel(), vv.ravel()])
-    return LensModel(small_camera_matrix(), DIST, SMALL).undistort(observed)
-
-
-def render_board(ideal: np.ndarray, rvec, tvec) -> np.ndarray:
-    """A checkerboard view through the distorting lens."""
-    w, h = SMALL
-    r, _ = cv2.Rodrigues(np.array(rvec, dtype=np.float64))
-    board_to_px = small_camera_matrix() @ np.column_stack([r[:, 0], r[:, 1], np.array(tvec)])
-    b = np.hstack([ideal, np.ones((len(ideal), 1))]) @ np.linalg.inv(board_to_px).T
-    bx, by = b[:, 0] / b[:, 2] / SQUARE_MM + 1, b[:, 1] / b[:, 2] / SQUARE_MM + 1
-    inside = (bx >= 0) & (bx < PATTERN[0] + 1) & (by >= 0) & (by < PATTERN[1] + 1)
-    dark = ((np.floor(bx) + np.floor(by)) % 2 == 0) & inside
-    fine = np.where(dark, 30.0, 225.0).reshape(2 * h, 2 * w)
-    grey = fine.reshape(h, 2, w, 2).mean(axis=(1, 3)).astype(np.uint8)
-    return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
-
-
-def test_lens_model_from_rendered_checkerboard_images(tmp_path: Path, ideal_of_observed) -> None:
-    images = [render_board(ideal_of_observed, rvec, tvec) for rvec, tvec in BOARD_POSES]
+def test_lens_model_from_rendered_checkerboard_images(tmp_path: Path) -> None:
+    images = [render_board(ideal_of_observed(), rvec, tvec) for rvec, tvec in BOARD_POSES]
     corners = [c for c in (find_checkerboard(im, PATTERN) for im in images) if c is not None]
     assert len(corners) >= 6
     images.append(np.full((SMALL[1], SMALL[0], 3), 128, np.uint8))  # no board: skipped

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import grid_pixels, truth
+from calibration_truth import grid_pixels, truth
 
 from sorter_gui.calibration.fit import fit_planar
 from sorter_gui.calibration.store import (

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import grid_pixels, truth
+from calibration_truth import grid_pixels, truth
 
 from sorter_gui.calibration.cli import main
 
@@ -101,9 +101,9 @@ def test_console_script_exits_non_zero_without_traceback(tmp_path: Path) -> None
 
 def test_lens_from_checkerboard_images_then_fit_with_it(tmp_path: Path, capsys) -> None:
     import cv2
-    from test_lens import BOARD_POSES, PATTERN, SQUARE_MM, ideal_of_observed, render_board
+    from calibration_truth import BOARD_POSES, PATTERN, SQUARE_MM, ideal_of_observed, render_board
 
-    ideal = ideal_of_observed.__wrapped__()  # the fixture's function, called directly
+    ideal = ideal_of_observed()
     images = []
     for i, (rvec, tvec) in enumerate(BOARD_POSES):
         path = tmp_path / f"board{i}.png"
