@@ -100,15 +100,14 @@ def test_frame_clock_counts_skipped_frames() -> None:
     world = SimWorld(make_scene(1, 4))
     cam = SimCamera(world, 640, 512, fps=50.0)
     period = 1 / 50
+    opened = time.monotonic()
     with cam:
         first = cam.grab(timeout_s=1.0)
         frames = [cam.grab(timeout_s=1.0) for _ in range(5)]
         second = frames[-1]
         # never ahead of the camera's clock; a slow reader sees the frames it missed counted
-        assert (
-            second.timestamp_s - first.timestamp_s
-            >= (second.frame_id - first.frame_id - 1) * period
-        )
+        for frame in (first, *frames):
+            assert frame.timestamp_s >= opened + frame.frame_id * period
         prev = first
         for frame in frames:
             assert frame.frame_id == prev.frame_id + frame.skipped + 1
