@@ -389,14 +389,26 @@ class CocoDataset:
         for entry in self.images:
             yield self.sample(entry)
 
+    def _index(self) -> tuple[dict[int, ImageEntry], dict[int, list[Annotation]]]:
+        """Look-up tables, rebuilt when the image or annotation lists have changed."""
+        key = (id(self.images), len(self.images), id(self.annotations), len(self.annotations))
+        cached = self.__dict__.get("_cached_index")
+        if cached is None or cached[0] != key:
+            by_image: dict[int, list[Annotation]] = {}
+            for a in self.annotations:
+                by_image.setdefault(a.image_id, []).append(a)
+            cached = (key, {e.id: e for e in self.images}, by_image)
+            self.__dict__["_cached_index"] = cached
+        return cached[1], cached[2]
+
     def image_by_id(self, image_id: int) -> ImageEntry:
-        for entry in self.images:
-            if entry.id == image_id:
-                return entry
-        raise KeyError(f"no image with id {image_id}")
+        entry = self._index()[0].get(image_id)
+        if entry is None:
+            raise KeyError(f"no image with id {image_id}")
+        return entry
 
     def annotations_for(self, image_id: int) -> list[Annotation]:
-        return [a for a in self.annotations if a.image_id == image_id]
+        return list(self._index()[1].get(image_id, ()))
 
     def annotations_by_image(self) -> dict[int, list[Annotation]]:
         grouped: dict[int, list[Annotation]] = {e.id: [] for e in self.images}

@@ -97,3 +97,18 @@ def test_every_problem_is_listed(tmp_path: Path) -> None:
         CocoDataset.load(tmp_path)
     assert len(info.value.problems) == 5
     assert "(and" not in str(info.value)
+
+
+def test_lookups_follow_additions(tmp_path: Path) -> None:
+    dataset = make_dataset(tmp_path, images=1)
+    assert len(dataset.annotations_for(1)) == 2
+    entry = dataset.add_image(
+        "later.png", 256, 240, [{"category_id": 3, "bbox": [1, 2, 30, 10], "direction": 0}]
+    )
+    assert entry.id == 2 and dataset.image_by_id(2) == entry
+    (ann,) = dataset.annotations_for(2)
+    assert (ann.category, ann.direction, ann.angle, ann.box_xyxy) == (2, 0, None, (1, 2, 31, 12))
+    with pytest.raises(KeyError):
+        dataset.image_by_id(3)
+    with pytest.raises(DatasetError, match=r"image id 2 \(later.png\): image file .* is missing"):
+        dataset.validate()
