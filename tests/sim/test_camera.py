@@ -165,3 +165,13 @@ def test_mapping_carries_the_lens_when_distortion_is_on() -> None:
         assert x <= truth[0] + 0.5 <= x + w and y <= truth[1] + 0.5 <= y + h
     plain = SimCamera(SimWorld(), fps=None).mapping()
     assert getattr(plain, "lens", None) is None
+
+
+def test_a_bin_inside_the_view_is_drawn() -> None:
+    bins = {"stabilivolt": (200.0, 40.0, -20.0), "drcode": (225.0, 165.0, -20.0),
+            "inductance": (190.0, -165.0, -20.0)}  # fmt: skip
+    inside = SimCamera(SimWorld(bins=bins), fps=None, noise_sigma=0).render()
+    plain = SimCamera(SimWorld(), fps=None, noise_sigma=0).render()
+    u, v = SimWorld().mount.geometry().table_to_pixel([[200.0, 40.0]])[0].astype(int)
+    diff = np.abs(inside.astype(int) - plain.astype(int)).max(axis=2)
+    assert diff[v, u] > 20 and diff[:, : u - 200].max() == 0
