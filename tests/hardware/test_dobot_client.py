@@ -55,7 +55,6 @@ def test_startup_sequence(emulator: DobotEmulator, dobot: DobotMagician) -> None
         (C.PTP_JUMP_PARAMS, 1),
         (C.PTP_COMMON_PARAMS, 1),
         (C.GRIPPER, 1),  # pump off while idle
-        (C.QUEUE_CURRENT_INDEX, 0),
         (C.POSE, 0),
         (C.WAIT_CMD, 3),  # learns the queued index
     ]

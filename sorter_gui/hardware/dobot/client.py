@@ -1,21 +1,17 @@
 """``DobotMagician``: the :class:`~sorter_gui.hardware.arm.Arm` backend for a real DOBOT Magician
 (or its emulator) over its serial protocol.
 
-Motions, gripper changes and dwells are queued commands; a blocking call enqueues and then waits
-until the firmware's current index reaches the command's index, reading the alarms in the same
-loop, with a timeout derived from the distance and the speed. At most ``max_outstanding`` queued
-commands are in flight. A lost queued ack is never answered by resending blindly: the client
-waits until everything acknowledged before it has run, then watches the index for as long as
-the command should take, and only resends when the index shows it was never enqueued.
+Motions, gripper changes and dwells are queued commands (:mod:`.command_queue` sends them and
+waits on the firmware's current index); reads and parameter sets are immediate requests on the
+:class:`~sorter_gui.hardware.dobot.link.SerialLink`. Every target is checked against the limits
+before anything is sent; the emergency stop goes straight to the wire.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
@@ -25,13 +21,13 @@ from sorter_gui.hardware.arm import (
     ArmAlarm,
     ArmError,
     ArmLimits,
-    ArmStopped,
     GripperState,
     MoveMode,
     PickParams,
     Pose,
 )
 from sorter_gui.hardware.dobot import protocol as p
+from sorter_gui.hardware.dobot.command_queue import CommandQueue
 from sorter_gui.hardware.dobot.link import NoReply, SerialLink, auto_detect_port
 from sorter_gui.hardware.dobot.motion import MotionParams, motion_time_s
 
@@ -64,13 +60,6 @@ class DeviceInfo:
     name: str
     serial_number: str
     version: tuple[int, ...]
-
-
-@dataclass
-class _Pending:
-    index: int
-    duration_s: float  # expected in the arm's time
-    what: str
 
 
 class DobotMagician(Arm):
@@ -141,17 +130,9 @@ class DobotMagician(Arm):
             z_limit=z_limit_mm,
         )
         self._link: SerialLink | None = None
+        self._queue: CommandQueue | None = None
         self.info: DeviceInfo | None = None
-        # queue bookkeeping; the caller thread owns it, e-stop resets it under the lock
-        self._state_lock = threading.RLock()
-        self._pending: deque[_Pending] = deque()
-        self._last_index: int | None = None  # last acknowledged queued index
-        self._current = 0
         self._queued_pose: Pose | None = None  # where the last queued motion ends
-        self._need_start = False
-        self._resync = False  # the queue was cleared: learn the next index before relying on it
-        self._stopped = False  # stop() paused the queue; cleared when execution restarts
-        self._wakeup = threading.Event()
         self.last_estop_write_s: float | None = None  # call -> force-stop frame written
 
     @classmethod
@@ -172,6 +153,15 @@ class DobotMagician(Arm):
         link = self._link_factory(port, timeout_s=self.request_timeout_s, retries=self.retries)
         link.open()
         self._link = link
+        self._queue = CommandQueue(
+            link,
+            time_scale=self.time_scale,
+            max_outstanding=self.max_outstanding,
+            poll_interval_s=self.poll_interval_s,
+            settle_s=self.settle_s,
+            sync_attempts=1 + self.retries,
+            on_clear=self._forget_queued_pose,
+        )
         try:
             self.info = self._identify(link)
             log.info(
@@ -183,10 +173,8 @@ class DobotMagician(Arm):
             )
             if self.clear_on_connect:
                 self._startup()
-            else:
-                self._current = self._read_index()
         except BaseException:
-            self._link = None
+            self._link = self._queue = None
             link.close()
             raise
 
@@ -220,32 +208,12 @@ class DobotMagician(Arm):
         link.request(p.ptp_jump_params(self._motion.jump_height, self._motion.z_limit))
         link.request(p.ptp_common_params(100.0, 100.0))
         link.request(p.gripper(False, False, queued=False))  # pump off while idle
-        with self._state_lock:
-            self._pending.clear()
-            self._need_start = False
-            self._current = self._read_index()
-            self._queued_pose = self.pose()
-            gen = self._require().generation
-            self._last_index = self._sync_index(gen)
-        self._wait_for(self._last_index, gen)  # the queue runs: connect returns when idle
-
-    def _sync_index(self, gen: int) -> int:
-        """Learn the firmware's latest queued index with a harmless queued WAIT 0 (resent until
-        acknowledged: running it twice does nothing). Needed at startup and after every clear:
-        the cleared commands never finish, so the index they were given means nothing."""
-        link = self._require()
-        for _ in range(1 + self.retries):
-            try:
-                index = p.unpack_u64(link.request(p.wait_ms(0), generation=gen).params)
-            except NoReply:
-                continue
-            with self._state_lock:
-                self._pending.append(_Pending(index, 0.0, "WAIT 0 (sync)"))
-            return index
-        raise ArmError(f"the arm on {link.port} does not acknowledge queued commands")
+        self._queued_pose = self.pose()
+        queue, gen = self._commands(), link.generation
+        queue.wait_for(queue.sync(gen), gen)  # the queue runs: connect returns when idle
 
     def close(self) -> None:
-        link, self._link = self._link, None
+        link, self._link, self._queue = self._link, None, None
         if link is None:
             return
         if link.is_open and self.clear_on_connect and self.pump_off_on_close:
@@ -263,6 +231,14 @@ class DobotMagician(Arm):
         if self._link is None:
             raise ArmError("the DOBOT is not connected (call connect() first)")
         return self._link
+
+    def _commands(self) -> CommandQueue:
+        if self._queue is None:
+            raise ArmError("the DOBOT is not connected (call connect() first)")
+        return self._queue
+
+    def _forget_queued_pose(self) -> None:
+        self._queued_pose = None
 
     @property
     def link(self) -> SerialLink:
@@ -283,10 +259,6 @@ class DobotMagician(Arm):
     def clear_alarms(self) -> None:
         self._require().request(p.clear_alarms())
 
-    def _read_index(self, generation: int | None = None) -> int:
-        reply = self._require().request(p.get(p.Cmd.QUEUE_CURRENT_INDEX), generation=generation)
-        return p.unpack_u64(reply.params)
-
     def queue_left_space(self) -> int | None:
         """Free slots in the firmware's command queue, or None where the firmware does not
         answer GetQueuedCmdLeftSpace (not every version does)."""
@@ -300,7 +272,8 @@ class DobotMagician(Arm):
         """Switch a suction cup (the other end effector) on or off, queued, and wait."""
         gen = self._begin()
         frame = p.suction(True, on) if on else p.suction(False, False)
-        self._wait_for(self._enqueue(frame, 0.0, f"suction {'on' if on else 'off'}", gen), gen)
+        index = self._enqueue(frame, 0.0, f"suction {'on' if on else 'off'}", gen)
+        self._wait_for(index, gen)
 
     def set_speed(self, speed_mm_s: float, acceleration_mm_s2: float | None = None) -> None:
         if not (math.isfinite(speed_mm_s) and speed_mm_s > 0):
@@ -382,14 +355,12 @@ class DobotMagician(Arm):
         return self._queue_move(target, mode, self._begin())
 
     def wait_for_index(self, index: int) -> None:
+        """Block until the queued command ``index`` (from :meth:`queue_move`) has finished."""
         self._wait_for(index, self._require().generation)
 
     def wait_idle(self) -> None:
         """Wait until every queued command has finished."""
-        with self._state_lock:
-            last = self._pending[-1].index if self._pending else None
-        if last is not None:
-            self._wait_for(last, self._require().generation)
+        self._commands().wait_idle(self._require().generation)
 
     def _begin(self) -> int:
         """Refuse to start while alarms are active; return the e-stop generation the operation
@@ -420,161 +391,10 @@ class DobotMagician(Arm):
         return self._enqueue(p.wait_ms(ms), ms / 1000.0, f"WAIT {ms} ms", gen)
 
     def _enqueue(self, frame: p.Frame, duration_s: float, what: str, gen: int) -> int:
-        link = self._require()
-        while True:
-            with self._state_lock:
-                outstanding = len(self._pending)
-            if outstanding < self.max_outstanding:
-                break
-            with self._state_lock:
-                oldest = self._pending[0].index
-            self._wait_for(oldest, gen)
-        if self._need_start:
-            link.request(p.queue_control(p.Cmd.QUEUE_START), generation=gen)
-            with self._state_lock:
-                self._need_start = False
-                self._stopped = False
-        if self._resync:
-            with self._state_lock:
-                self._pending.clear()  # whatever was cleared never finishes
-            index = self._sync_index(gen)
-            with self._state_lock:
-                self._last_index = index
-                self._resync = False
-        for _attempt in range(3):
-            last = self._last_index
-            try:
-                reply = link.request(
-                    frame,
-                    generation=gen,
-                    accept=lambda f, last=last: _queued_index(f) > (last or -1),
-                )
-                index = p.unpack_u64(reply.params)
-            except NoReply:
-                found = self._recover_lost_ack(what, duration_s, gen)
-                if found is None:
-                    continue  # proven never enqueued: sending it again is safe
-                index = found
-            with self._state_lock:
-                self._last_index = index
-                self._pending.append(_Pending(index, duration_s, what))
-            return index
-        raise ArmError(f"the arm did not take {what}: acknowledgement lost three times")
-
-    def _recover_lost_ack(self, what: str, duration_s: float, gen: int) -> int | None:
-        """A queued command's ack was lost: it may or may not be in the queue. Never resend
-        blindly. Wait until everything acknowledged before it has finished, then watch the index
-        for as long as the command takes: it moves on to last + 1 only if it was enqueued."""
-        last = self._last_index
-        log.warning("ack of queued %s lost; checking whether it was enqueued", what)
-        if last is None:
-            raise ArmError(f"ack of queued {what} lost before any queued index was known")
-        if self._stopped:
-            raise ArmError(f"ack of queued {what} lost while the queue is paused by stop()")
-        self._wait_for(last, gen)
-        deadline = time.monotonic() + duration_s * 1.5 * self.time_scale + self.settle_s
-        current: int | None = None
-        while True:
-            try:
-                current = self._poll(gen)
-            except NoReply:
-                current = None
-            if current is not None and current >= last + 1:
-                log.info("queued %s was enqueued as %d and has run", what, last + 1)
-                return last + 1
-            if time.monotonic() >= deadline:
-                break
-            self._sleep(gen)
-        if current is None:
-            raise ArmError(f"ack of queued {what} lost and the arm stopped answering")
-        log.warning(
-            "queued %s was not enqueued (index stayed %d, pose %s); sending it again",
-            what,
-            current,
-            self.pose(),
-        )
-        return None
-
-    # --- waiting ---------------------------------------------------------------------
-
-    def _poll(self, gen: int) -> int:
-        """Read the current index and the alarms once; raise on alarms or an e-stop."""
-        link = self._require()
-        if gen != link.generation:
-            raise ArmStopped("motion aborted by an emergency stop")
-        current = p.unpack_u64(
-            link.request(p.get(p.Cmd.QUEUE_CURRENT_INDEX), generation=gen).params
-        )
-        alarms = p.unpack_alarms(link.request(p.get(p.Cmd.ALARMS), generation=gen).params)
-        if alarms:
-            self._abort_queue()
-            raise ArmAlarm(f"arm alarm: {p.describe_alarms(alarms)}", alarms)
-        with self._state_lock:
-            self._current = current
-            while self._pending and self._pending[0].index <= current:
-                self._pending.popleft()
-        return current
-
-    def _sleep(self, gen: int) -> None:
-        self._wakeup.wait(self.poll_interval_s)
-        if gen != self._require().generation:
-            raise ArmStopped("motion aborted by an emergency stop")
-
-    def _expected_s(self, index: int) -> float:
-        with self._state_lock:
-            return sum(item.duration_s for item in self._pending if item.index <= index)
+        return self._commands().enqueue(frame, duration_s, what, gen)
 
     def _wait_for(self, index: int, gen: int) -> None:
-        """Block until the firmware's current index >= ``index``, reading the alarms in the
-        same loop; time out after the expected motion time x 1.5 + 2 s."""
-        expected = self._expected_s(index) * self.time_scale
-        limit = expected * 1.5 + 2.0
-        deadline = time.monotonic() + limit
-        stalled_since: float | None = None
-        seen: int | None = None
-        while True:
-            try:
-                current = self._poll(gen)
-            except NoReply:
-                current = None  # the firmware can go quiet for a while (homing): keep trying
-            if current is not None and current >= index:
-                return
-            now = time.monotonic()
-            if self._stopped and current is not None:
-                # stop(): the running command finishes, nothing after it does
-                if current != seen:
-                    seen, stalled_since = current, now
-                quiet = now - (stalled_since or now)
-                if quiet > self._head_duration() * self.time_scale * 1.5 + self.settle_s:
-                    raise ArmStopped(f"stopped before queued command {index} ran")
-            if now >= deadline:
-                self._abort_queue()
-                raise ArmError(
-                    f"timed out after {limit:.1f} s waiting for queued command {index} "
-                    f"(current index {current}, expected about {expected:.1f} s); queue cleared"
-                )
-            self._sleep(gen)
-
-    def _head_duration(self) -> float:
-        with self._state_lock:
-            return self._pending[0].duration_s if self._pending else 0.0
-
-    def _abort_queue(self) -> None:
-        """Force-stop and clear after an alarm or a timeout, so nothing stale runs later."""
-        link = self._require()
-        try:
-            link.priority_request(p.queue_control(p.Cmd.QUEUE_FORCE_STOP))
-            link.priority_request(p.queue_control(p.Cmd.QUEUE_CLEAR))
-        except ArmError as exc:
-            log.error("could not stop and clear the queue: %s", exc)
-        self._reset_queue()
-
-    def _reset_queue(self) -> None:
-        with self._state_lock:
-            self._pending.clear()
-            self._need_start = True
-            self._resync = True
-            self._queued_pose = None
+        self._commands().wait_for(index, gen)
 
     # --- stopping --------------------------------------------------------------------
 
@@ -584,11 +404,7 @@ class DobotMagician(Arm):
         link = self._require()
         link.request(p.queue_control(p.Cmd.QUEUE_STOP))
         link.request(p.queue_control(p.Cmd.QUEUE_CLEAR))
-        with self._state_lock:
-            self._stopped = True
-            self._need_start = True
-            self._resync = True
-            self._queued_pose = None
+        self._commands().cleared(stopped=True)
 
     def emergency_stop(self) -> None:
         """Force-stop and clear, ahead of anything waiting, from any thread.
@@ -598,9 +414,9 @@ class DobotMagician(Arm):
         their acks awaited, and the queue state is re-read.
         """
         called = time.monotonic()
-        link = self._require()
+        link, queue = self._require(), self._commands()
         written = link.write_priority(FORCE_STOP_AND_CLEAR)  # bumps the generation
-        self._wakeup.set()
+        queue.wake()
         self.last_estop_write_s = written - called
         log.warning(
             "EMERGENCY STOP: force-stop written %.1f ms after the call",
@@ -614,12 +430,4 @@ class DobotMagician(Arm):
                 f"emergency stop written to {link.port} but not acknowledged: {exc}"
             ) from None
         finally:
-            self._wakeup.clear()
-            self._reset_queue()
-
-
-def _queued_index(frame: p.Frame) -> int:
-    try:
-        return p.unpack_u64(frame.params)
-    except p.ProtocolError:
-        return -1
+            queue.cleared()
