@@ -46,9 +46,15 @@ class Sprite:
     alpha: np.ndarray  # (h, w) float32
     part_alpha: np.ndarray  # (h, w) float32
 
-    def bbox_xyxy(self, threshold: float = 0.5) -> tuple[float, float, float, float] | None:
-        """The part's drawn extent in COCO pixel-edge coordinates (unclipped), or None."""
-        ys, xs = np.nonzero(self.part_alpha > threshold)
+    def mask(self, threshold: float = 0.5) -> np.ndarray:
+        return self.part_alpha > threshold
+
+    def bbox_xyxy(
+        self, threshold: float = 0.5, mask: np.ndarray | None = None
+    ) -> tuple[float, float, float, float] | None:
+        """The part's drawn extent (or that of ``mask``, in sprite coordinates) in COCO
+        pixel-edge coordinates (unclipped), or None when empty."""
+        ys, xs = np.nonzero(self.mask(threshold) if mask is None else mask)
         if len(xs) == 0:
             return None
         return (
@@ -58,10 +64,27 @@ class Sprite:
             float(self.y0 + ys.max() + 1),
         )
 
-    def outline_points(self, threshold: float = 0.5) -> np.ndarray:
-        """Pixel centres (N, 2) of the part's coverage mask, in image coordinates."""
-        ys, xs = np.nonzero(self.part_alpha > threshold)
+    def outline_points(self, threshold: float = 0.5, mask: np.ndarray | None = None) -> np.ndarray:
+        """Pixel centres (N, 2) of the part's coverage mask (or ``mask``), in image coordinates."""
+        ys, xs = np.nonzero(self.mask(threshold) if mask is None else mask)
         return np.column_stack([xs + self.x0, ys + self.y0]).astype(np.float64)
+
+
+def visible_masks(sprites: list[Sprite], threshold: float = 0.5) -> list[np.ndarray]:
+    """Each sprite's part pixels not covered by a part pasted after it (sprite coordinates)."""
+    full = [s.mask(threshold) for s in sprites]
+    visible = [m.copy() for m in full]
+    for i, a in enumerate(sprites):
+        ah, aw = full[i].shape
+        for b, mb in zip(sprites[i + 1 :], full[i + 1 :], strict=True):
+            bh, bw = mb.shape
+            x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
+            x1, y1 = min(a.x0 + aw, b.x0 + bw), min(a.y0 + ah, b.y0 + bh)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            cover = mb[y0 - b.y0 : y1 - b.y0, x0 - b.x0 : x1 - b.x0]
+            visible[i][y0 - a.y0 : y1 - a.y0, x0 - a.x0 : x1 - a.x0] &= ~cover
+    return visible
 
 
 def part_affine(center_px: tuple[float, float], axis_px_per_mm: np.ndarray) -> np.ndarray:

@@ -3,9 +3,10 @@
 ``synth_sample(seed, width, height, **options)`` draws a random table (background, lighting,
 parts in the four direction classes with a few degrees of jitter, some touching or partly
 overlapping) with the same renderer the simulated camera uses, and returns the image with exact
-labels. A label's box is the axis-aligned extent of the part's own drawn pixels (body and leads,
-not its shadow) in COCO pixel-edge coordinates, clipped to the image; a part lying partly under
-another keeps its full box (overlaps are capped so every part stays mostly visible).
+labels. A label's box is the axis-aligned extent of the part's visible drawn pixels (body and
+leads, not its shadow, not what a part lying on top of it hides) in COCO pixel-edge coordinates,
+clipped to the image; ``boxes="full"`` keeps the whole part's box instead. Overlaps are capped
+(``max_overlap``) so every part stays mostly visible.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from sorter_gui.sim.render import (
     make_background,
     make_sprite,
     part_affine,
+    visible_masks,
 )
 from sorter_gui.vision.detection import CATEGORIES, DIRECTION_DEGREES, direction_of_angle
 
@@ -54,6 +56,7 @@ class SynthOptions:
     px_per_mm: float | tuple[float, float] | None = None  # None: 5.5..7.2 at 1280 px wide
     angle_jitter_deg: float = 4.0
     max_overlap: float = 0.2  # largest fraction of a part another may cover
+    boxes: str = "visible"  # "visible": box of the pixels not hidden by a part on top; "full"
     touching: float = 0.3  # probability that a part is put right next to an earlier one
     shadows: bool = True
     lighting: bool = True
@@ -78,6 +81,8 @@ def _options(raw: dict[str, Any]) -> SynthOptions:
     bad = [c for c in opts.categories if c not in range(len(CATEGORIES))]
     if bad or not opts.categories:
         raise ValueError(f"synth_sample: categories must be indices 0..2, got {opts.categories}")
+    if opts.boxes not in ("visible", "full"):
+        raise ValueError(f"synth_sample: boxes must be 'visible' or 'full', got {opts.boxes!r}")
     if not 0 <= opts.max_overlap < 1:
         raise ValueError(f"synth_sample: max_overlap must be in [0, 1), got {opts.max_overlap}")
     return opts
@@ -200,11 +205,13 @@ def synth_sample(
         image = geometry.apply_distortion(image)
 
     labels: list[PartAnnotation] = []
-    for sprite, category, angle, _cx, _cy in sprites:
+    pasted = [entry[0] for entry in sprites]
+    masks = visible_masks(pasted) if opts.boxes == "visible" else [s.mask() for s in pasted]
+    for (sprite, category, angle, _cx, _cy), mask in zip(sprites, masks, strict=True):
         if geometry is None:
-            box = sprite.bbox_xyxy()
+            box = sprite.bbox_xyxy(mask=mask)
         else:
-            pts = geometry.distort(sprite.outline_points())
+            pts = geometry.distort(sprite.outline_points(mask=mask))
             box = (
                 (
                     float(pts[:, 0].min() - 0.5),

@@ -125,3 +125,34 @@ def test_bad_options_are_named() -> None:
         synth_sample(0, colour="red")
     with pytest.raises(ValueError, match="background"):
         synth_sample(0, background="marble")
+
+
+def test_a_part_partly_under_another_gets_its_visible_box() -> None:
+    found = False
+    for seed in range(40):
+        full = synth_sample(seed, 640, 512, boxes="full", touching=0.0, max_overlap=0.3)[1]
+        visible = synth_sample(seed, 640, 512, touching=0.0, max_overlap=0.3)[1]
+        assert len(full) == len(visible)
+        for f, v in zip(full, visible, strict=True):
+            fx, fy, fw, fh = f.bbox_xywh
+            vx, vy, vw, vh = v.bbox_xywh
+            # the visible box lies inside the full one
+            assert fx <= vx and fy <= vy and vx + vw <= fx + fw and vy + vh <= fy + fh
+            assert (f.category, f.direction, f.angle_deg) == (v.category, v.direction, v.angle_deg)
+            found |= (vw * vh) < 0.97 * (fw * fh)
+        if found and seed >= 4:
+            break
+    assert found, "no seed produced a part whose end lies under another"
+
+
+def test_visible_masks_remove_what_a_later_part_covers() -> None:
+    from sorter_gui.sim.render import visible_masks
+
+    looks = [random_look(2, np.random.default_rng(s)) for s in (1, 2)]
+    under = make_sprite(looks[0], part_affine((100.0, 100.0), image_axis_matrix(0.0, 7.0)), None)
+    over = make_sprite(looks[1], part_affine((150.0, 100.0), image_axis_matrix(90.0, 7.0)), None)
+    vis_under, vis_over = visible_masks([under, over])
+    assert np.array_equal(vis_over, over.mask())  # nothing lies on the top one
+    assert vis_under.sum() < under.mask().sum()
+    _, _, x1, _ = under.bbox_xyxy(mask=vis_under)
+    assert x1 < under.bbox_xyxy()[2]  # its right end is hidden under the vertical part
