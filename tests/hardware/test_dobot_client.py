@@ -405,3 +405,27 @@ def test_left_space_and_suction(emulator: DobotEmulator, dobot: DobotMagician) -
         b"\x01\x01",
         b"\x00\x00",
     ]
+
+
+def test_nothing_queued_before_an_emergency_stop_reaches_the_arm_after_it(
+    emulator: DobotEmulator, dobot: DobotMagician
+) -> None:
+    errors: list[BaseException] = []
+
+    def keep_queueing() -> None:
+        try:
+            for i in range(1000):
+                dobot.queue_move(Pose(200.0 + (i % 2) * 60, 0.0, 0.0, 0.0), MoveMode.MOVJ)
+        except BaseException as exc:
+            errors.append(exc)
+
+    sender = threading.Thread(target=keep_queueing)
+    sender.start()
+    wait_until(lambda: emulator.current_index > 5, 2.0, "moves to be running")
+    dobot.emergency_stop()
+    sender.join(2.0)
+    assert not sender.is_alive() and isinstance(errors[0], ArmStopped)
+    sent = keys(emulator.received)
+    first_stop = sent.index((C.QUEUE_FORCE_STOP, 1))
+    assert (C.PTP_CMD, 3) not in sent[first_stop:]
+    assert emulator.queue_length == 0
