@@ -136,7 +136,6 @@ class SimArm(Arm):
     # --- connection -------------------------------------------------------------------
     def connect(self) -> None:
         self._connected = True
-        self.world.set_tool_pose(self.world.tool_pose)
         log.info("simulated arm connected (time scale %g)", self.time_scale)
 
     def close(self) -> None:
