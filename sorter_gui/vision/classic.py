@@ -4,8 +4,9 @@
    gradients, paper, foam and mats drop out while parts (narrower than half the kernel) stay.
 2. Foreground: the colour distance (CIE Lab, lightness down-weighted because shading and wood
    grain change mostly lightness) to that background, thresholded at a level set from the
-   image's own spread of distances; rows/columns that are foreground almost end to end are a
-   cutting mat's grid lines and are cleared.
+   image's own spread of distances; thin bright lines (a white top-hat of the lightness:
+   the leads, which fade when the image is small) join the regions they touch; rows/columns
+   that are foreground almost end to end are a cutting mat's grid lines and are cleared.
 3. Touching parts: a region is eroded step by step (leads go first, then the seams between
    bodies); when it falls into several sizeable cores, a watershed on the distance transform
    grows them back into one region per part, kept only if every piece is part-sized.
@@ -46,6 +47,8 @@ class ClassicParams:
     lightness_weight: float = 0.3
     min_threshold: float = 7.0  # Lab units
     spread_factor: float = 4.0  # threshold = median + factor x robust sigma of the distance
+    lead_kernel_px: float = 14.0  # top-hat size that picks out thin bright leads; 0 = off
+    lead_min_contrast: float = 20.0  # Lab lightness units
     grid_fraction: float = 0.3  # a row / column more foreground than this is a grid line
     min_area_px: float = 120.0  # at 1280 wide
     min_length_px: float = 24.0
@@ -106,6 +109,20 @@ class ClassicDetector(Detector):
         mad = float(np.median(np.abs(dist - med))) * 1.4826
         threshold = max(p.min_threshold, med + p.spread_factor * mad)
         mask = (dist > threshold).astype(np.uint8)
+        lead_kernel = round(p.lead_kernel_px * sw / 1280.0) | 1
+        if p.lead_kernel_px > 0 and lead_kernel >= 3:
+            # thin bright lines (leads) that touch the foreground join it
+            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (lead_kernel, lead_kernel))
+            hat = cv2.morphologyEx(lab[..., 0], cv2.MORPH_TOPHAT, k).astype(np.float32)
+            hm = float(np.median(hat))
+            hs = float(np.median(np.abs(hat - hm))) * 1.4826
+            thin = (hat > max(p.lead_min_contrast, hm + p.spread_factor * hs)).astype(np.uint8)
+            grown = mask | thin
+            count, labels = cv2.connectedComponents(grown, connectivity=8)
+            keep = np.zeros(count, bool)
+            keep[np.unique(labels[mask > 0])] = True
+            keep[0] = False
+            mask = keep[labels].astype(np.uint8)
         mask[mask.mean(axis=1) > p.grid_fraction, :] = 0
         mask[:, mask.mean(axis=0) > p.grid_fraction] = 0
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
