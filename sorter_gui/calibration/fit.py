@@ -248,7 +248,8 @@ def fit_planar(
     corners = src
     if image_size is not None:
         w, hh = image_size
-        corners = np.vstack([src, [[0, 0], [w, 0], [0, hh], [w, hh]]])
+        frame = np.array([[0, 0], [w, 0], [0, hh], [w, hh]], dtype=np.float64)
+        corners = np.vstack([src, frame if lens is None else lens.undistort(frame)])
     if _folds(h, corners) or abs(np.linalg.det(h)) < 1e-12:
         raise CalibrationError(
             "the fitted mapping folds the image over (the points are not a view of one plane); "

@@ -387,6 +387,18 @@ class CalibrationSession(QObject):
     def running(self) -> bool:
         return self._thread is not None
 
+    def _image_size(self) -> tuple[int, int] | None:
+        """The camera's resolution: from its identity, else from the newest frame (which then
+        completes the identity written into the calibration file)."""
+        cam = self.camera_identity
+        if cam.width and cam.height:
+            return cam.width, cam.height
+        frame = self.camera.latest.latest()
+        if frame is None:
+            return None
+        self.camera_identity = cam.model_copy(update={"width": frame.width, "height": frame.height})
+        return frame.width, frame.height
+
     def cancel_requested(self) -> bool:
         return self._cancel.is_set()
 
@@ -417,8 +429,9 @@ class CalibrationSession(QObject):
         else over ``grid_region_mm``; unreachable ones are left out."""
         if cols < 2 or rows < 2:
             raise ValueError(f"a grid needs at least 2 x 2 points, got {cols} x {rows}")
-        w, h = self.camera_identity.width, self.camera_identity.height
-        if self.fit is not None and w and h:
+        size = self._image_size()
+        if self.fit is not None and size is not None:
+            w, h = size
             uu, vv = np.meshgrid(
                 np.linspace(0.1 * w, 0.9 * w, cols), np.linspace(0.1 * h, 0.9 * h, rows)
             )
@@ -475,6 +488,7 @@ class CalibrationSession(QObject):
     def refit(self) -> None:
         """Fit the current points in the worker; ``fit_changed`` follows."""
         self._generation += 1
+        size = self._image_size()
         need = MIN_POINTS.get(self.model, 4)
         if len(self.points) < need:
             self.fit = None
@@ -485,7 +499,6 @@ class CalibrationSession(QObject):
             self.fit_changed.emit(None)
             return
         self.start()
-        w, h = self.camera_identity.width, self.camera_identity.height
         request = {
             "pixels": np.array([p.pixel for p in self.points]),
             "arm": np.array([p.arm for p in self.points]),
@@ -493,7 +506,7 @@ class CalibrationSession(QObject):
             "ransac_threshold_mm": self.ransac_threshold_mm,
             "lens": self.lens,
             "gripper_offset_deg": self.gripper_offset_deg,
-            "image_size": (w, h) if w and h else None,
+            "image_size": size,
         }
         self._do_fit.emit(request, self._generation)
 
@@ -540,6 +553,7 @@ class CalibrationSession(QObject):
         if self.fit is None:
             self.error.emit(f"nothing to save: {self.fit_problem or 'no fit yet'}")
             return False
+        self._image_size()
         try:
             cal = make_calibration(self.fit, self.camera_identity, self.arm_identity)
             save_calibration(path, cal)
@@ -552,6 +566,7 @@ class CalibrationSession(QObject):
 
     def load(self, path: str | Path) -> bool:
         """Load a calibration file made with this camera and arm (points, model, fit)."""
+        self._image_size()
         try:
             cal = load_calibration(path, camera=self.camera_identity, arm=self.arm_identity)
         except CalibrationFileError as exc:
@@ -586,11 +601,11 @@ class CalibrationSession(QObject):
             except LensCalibrationError as exc:
                 self.error.emit(str(exc))
                 return False
-            w, h = self.camera_identity.width, self.camera_identity.height
-            if w and h and lens.image_size != (w, h):
+            size = self._image_size()
+            if size is not None and lens.image_size != size:
                 self.error.emit(
                     f"{path}: lens model is for {lens.image_size[0]}x{lens.image_size[1]} "
-                    f"images, the camera gives {w}x{h}"
+                    f"images, the camera gives {size[0]}x{size[1]}"
                 )
                 return False
             self.lens = lens

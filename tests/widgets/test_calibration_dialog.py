@@ -12,7 +12,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QApplication
 
 from sorter_gui.calibration.lens import LensModel, save_lens
-from sorter_gui.calibration.store import load_calibration
+from sorter_gui.calibration.store import CameraIdentity, load_calibration
 from sorter_gui.cell.calibration_session import CalibrationSession
 from sorter_gui.hardware.arm import Pose
 from sorter_gui.widgets.calibration_dialog import ARROW_GAIN, CalibrationDialog
@@ -201,3 +201,25 @@ def test_the_main_window_opens_the_dialog_for_its_cell(qtbot, window, services):
     qtbot.waitUntil(lambda: d.view.frames_shown > 0, timeout=15_000)
     d.close()
     assert not d.session.running
+
+
+def test_a_session_without_a_known_resolution_takes_it_from_the_frames(
+    qtbot, services, cell_config
+):
+    services.start()
+    session = CalibrationSession(
+        services.camera, services.arm, camera_identity=CameraIdentity(name="basler", serial="1")
+    )
+    d = CalibrationDialog(session)  # a session made elsewhere: the dialog only stops it
+    d.show()
+    qtbot.waitUntil(
+        lambda: services.camera.latest.latest() is not None,
+        timeout=ms(30 * frame_s(cell_config) + 10),
+    )
+    session.refit()  # no points: says so, and learns the image size on the way
+    assert "needs at least 4" in d.summary.text()
+    assert (session.camera_identity.width, session.camera_identity.height) == (1280, 1024)
+    assert session.grid_targets(2, 2)[0].z == session.touch_z_mm
+    d.close()
+    d.deleteLater()
+    session.close()
