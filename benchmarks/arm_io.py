@@ -6,7 +6,9 @@ Measures the round-trip latency per request kind, how many requests and wait-loo
 second the link sustains, and the emergency-stop latency (call -> force-stop frame written, and
 -> frame parsed by the emulator) while another thread is in the middle of a request, in two
 cases: a reader hammering the port, and a request stuck waiting for a reply that never comes.
-Target: e-stop under 50 ms. Prints markdown tables.
+Target: e-stop under 50 ms. Runs on a bare pty, then with the emulator adding the wire time of
+115200 baud to each exchange (what a real arm's USB-serial link costs at least). Prints markdown
+tables.
 """
 
 from __future__ import annotations
@@ -168,19 +170,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=2.0, help="throughput run length")
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)  # the e-stop warnings would interleave with the tables
-    with (
-        DobotEmulator(time_scale=TIME_SCALE) as emu,
-        DobotMagician(emu.port, time_scale=TIME_SCALE) as arm,
+    print(f"DOBOT client against the emulator over a pty, Python {sys.version.split()[0]}")
+    for baud, title in (
+        (None, "bare pty (client + pty cost only)"),
+        (p.BAUDRATE, "pty + wire time at 115200 baud 8N1"),
     ):
-        print(
-            f"DOBOT link over a pty to the emulator ({emu.port}), Python {sys.version.split()[0]}"
-        )
-        print()
-        print("\n".join(round_trips(arm, args.requests)))
-        print()
-        print("\n".join(throughput(arm, emu, args.seconds)))
-        print()
-        print("\n".join(estop(arm, emu, args.trials)))
+        with (
+            DobotEmulator(time_scale=TIME_SCALE, baudrate=baud) as emu,
+            DobotMagician(emu.port, time_scale=TIME_SCALE) as arm,
+        ):
+            print()
+            print(f"### {title}")
+            print()
+            print(
+                "\n".join(round_trips(arm, args.requests if baud is None else args.requests // 5))
+            )
+            print()
+            print("\n".join(throughput(arm, emu, args.seconds)))
+            print()
+            print("\n".join(estop(arm, emu, args.trials)))
     return 0
 
 

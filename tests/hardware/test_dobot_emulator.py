@@ -172,3 +172,12 @@ def test_incremental_cartesian_modes_move_relative(raw: tuple[DobotEmulator, Raw
     client.ask(p.ptp(p.PtpMode.JUMP_MOVL_XYZ, 250, 0, 0, 0))
     wait_until(lambda: emu.current_index == 2, 1.0, "both moves")
     assert [e.target for e in emu.executed] == [Pose(220, -10, 20, 5), Pose(250, 0, 0, 0)]
+
+
+def test_wire_time_at_a_baud_rate() -> None:
+    with DobotEmulator(baudrate=9600) as emu:  # GetPose: 6 + 38 bytes = 46 ms at 9600 baud
+        client = Raw(emu.port)
+        started = time.monotonic()
+        assert client.ask(p.get(p.Cmd.POSE)) is not None
+        assert time.monotonic() - started >= 0.044
+        client.close()

@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     emulate.add_argument("--corrupt", type=float, default=0.0, help="reply corruption prob.")
     emulate.add_argument("--delay", type=float, default=0.0, help="seconds added to replies")
     emulate.add_argument("--seed", type=int, default=0)
+    emulate.add_argument(
+        "--baud", type=int, default=None, help="add the wire time of this baud rate to replies"
+    )
     return parser
 
 
@@ -134,7 +137,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def _emulate(args: argparse.Namespace) -> int:
     faults = Faults(drop_reply=args.drop, corrupt_reply=args.corrupt, delay_s=args.delay)
-    emulator = DobotEmulator(time_scale=args.time_scale, faults=faults, seed=args.seed)
+    emulator = DobotEmulator(
+        time_scale=args.time_scale, faults=faults, seed=args.seed, baudrate=args.baud
+    )
     done = threading.Event()
     # installed explicitly: a shell starting us in the background may have ignored SIGINT
     handlers = {sig: signal.signal(sig, lambda *_: done.set()) for sig in STOP_SIGNALS}

@@ -69,7 +69,11 @@ class DobotEmulator:
         device_name: str = "Dobot Magician (emulated)",
         serial_number: str = "EMU-0001",
         version: tuple[int, int, int] = (3, 7, 0),
+        baudrate: int | None = None,
     ) -> None:
+        if baudrate is not None and baudrate <= 0:
+            raise ValueError(f"baudrate must be > 0, got {baudrate}")
+        self.baudrate = baudrate  # when set, each reply waits for the wire time of 8N1 bytes
         self.firmware = Firmware(
             time_scale=time_scale,
             limits=limits,
@@ -291,6 +295,8 @@ class DobotEmulator:
             if stray:
                 data[:0] = bytes(self._rng.randrange(256) for _ in range(self._rng.randint(1, 6)))
             self._replies_sent += 1
+        if self.baudrate:
+            delay += (len(request.encode()) + len(data)) * 10 / self.baudrate
         if delay > 0:
             time.sleep(delay)
         with self._write_lock:
