@@ -21,6 +21,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--sim", action="store_true", help="use the simulated camera and arm")
     p.add_argument("--log-file", type=Path, default=None, help="also log to this rotating file")
+    p.add_argument("--start-job", action="store_true", help="start a sorting job at once")
+    p.add_argument(
+        "--quit-after", type=float, default=None, metavar="S", help="close the window after S s"
+    )
+    p.add_argument(
+        "--screenshot", type=Path, default=None, help="with --quit-after: save the window here"
+    )
     return p
 
 
@@ -57,7 +64,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     keepalive = QTimer()
     keepalive.timeout.connect(lambda: None)
     keepalive.start(200)
-    return int(app.exec())
+    if args.start_job:
+        QTimer.singleShot(1500, window.job_panel.start_button.click)
+    if args.quit_after is not None:
+
+        def finish() -> None:
+            if args.screenshot is not None:
+                window.grab().save(str(args.screenshot))
+                log.info("screenshot saved to %s", args.screenshot)
+            window.close()
+
+        QTimer.singleShot(int(args.quit_after * 1000), finish)
+    code = int(app.exec())
+    keepalive.stop()
+    return code
 
 
 if __name__ == "__main__":

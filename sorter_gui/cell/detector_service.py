@@ -81,9 +81,15 @@ class DetectorService(QObject):
     result_ready = Signal(object)
     error = Signal(str)
 
-    def __init__(self, detector: Detector, parent: QObject | None = None) -> None:
+    def __init__(
+        self, detector: Detector, max_rate_hz: float | None = 4.0, parent: QObject | None = None
+    ) -> None:
         super().__init__(parent)
         self.detector = detector
+        # live overlays need a few updates a second, not every frame: the CPU goes to the
+        # camera and the window instead (None: as fast as the detector goes)
+        self._min_interval_s = 0.0 if not max_rate_hz else 1.0 / max_rate_hz
+        self._last_submit = 0.0
         self._lock = threading.Lock()
         self._worker: DetectWorker | None = None
         self._thread: QThread | None = None
@@ -110,8 +116,13 @@ class DetectorService(QObject):
     @Slot(object)
     def submit(self, frame: Frame) -> None:
         """Offer a frame for live detection (thread-safe; stale pending frames are dropped)."""
-        if self.live and self._worker is not None:
-            self._worker.submit(frame)
+        if not self.live or self._worker is None:
+            return
+        now = time.monotonic()
+        if now - self._last_submit < self._min_interval_s:
+            return
+        self._last_submit = now
+        self._worker.submit(frame)
 
     @Slot(object)
     def _on_result(self, result: DetectionResult) -> None:

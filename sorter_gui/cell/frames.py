@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -28,12 +29,14 @@ class Preview:
 
 
 def make_preview(frame: Frame, max_width: int) -> Preview:
+    """Shrink by a whole factor (the smallest that fits ``max_width``): OpenCV's area
+    resampling is ~10x faster for whole factors than for arbitrary ones."""
     image = frame.image
-    scale = 1.0
-    if frame.width > max_width:
-        scale = max_width / frame.width
-        size = (max_width, max(1, round(frame.height * scale)))
-        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    factor = max(1, math.ceil(frame.width / max_width))
+    scale = 1.0 / factor
+    if factor > 1:
+        image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        scale = image.shape[1] / frame.width
     return Preview(
         np.ascontiguousarray(image),
         scale,

@@ -73,7 +73,16 @@ class ConvergencePlot(pg.PlotWidget):
         for run, data in self.runs.items():
             if run not in self._curves:
                 color = RUN_COLORS[len(self._curves) % len(RUN_COLORS)]
-                best = self.plot([], [], pen=pg.mkPen(color, width=2), name=f"{run} best")
+                best = self.plot(
+                    [],
+                    [],
+                    pen=pg.mkPen(color, width=2),
+                    name=f"{run} best",
+                    symbol="o",
+                    symbolSize=4,
+                    symbolBrush=color,
+                    symbolPen=None,
+                )
                 mean = self.plot(
                     [],
                     [],

@@ -58,7 +58,7 @@ class SlowDetector(Detector):
 
 def test_detector_runs_on_the_latest_frame_only(qtbot, parts, camera, config):
     slow = SlowDetector(parts.detector, delay_s=0.3)
-    detector = DetectorService(slow)
+    detector = DetectorService(slow, max_rate_hz=None)
     results = []
     detector.result_ready.connect(results.append)
     camera.add_frame_listener(detector.submit)

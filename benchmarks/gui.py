@@ -1,0 +1,186 @@
+"""The operator window during a simulated job; prints a markdown table.
+
+    .venv/bin/python benchmarks/gui.py [--parts 10] [--time-scale 1.0] [--fps 17]
+
+The real window (offscreen) on the real simulated cell: 2448x2050 camera frames at 17 fps, live
+detection on, a whole sorting job started from the Start button. Measured:
+
+- frames shown per second by the live view, against frames delivered by the camera;
+- event-loop lag: the gaps between firings of a repeating zero-timer (p50 / p99 / max);
+- job wall time against the arm's own motion time (the durations the simulated arm's motion
+  model prescribes for every move, dwell and gripper action): the difference is software
+  overhead (capture, detection, planning, verification, hand-overs between threads).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QApplication
+
+from sorter_gui.cell.backends import build_cell
+from sorter_gui.cell.services import make_services
+from sorter_gui.cell.testing import job_budget_s, sim_config
+from sorter_gui.hardware.arm import GripperState, MoveMode, Pose
+from sorter_gui.sim import SimArm
+from sorter_gui.widgets.main_window import MainWindow
+
+
+class TimedSimArm(SimArm):
+    """The simulated arm, adding up the time its own motion model prescribes."""
+
+    own_seconds = 0.0
+
+    def move_to(self, target: Pose, mode: MoveMode = MoveMode.JUMP) -> None:
+        self.own_seconds += self.motion_time(self.world.tool_pose, target, mode)
+        super().move_to(target, mode)
+
+    def dwell(self, seconds: float) -> None:
+        self.own_seconds += seconds * self.time_scale
+        super().dwell(seconds)
+
+    def set_gripper(self, state: GripperState) -> None:
+        if GripperState(state) != GripperState.OFF:
+            self.own_seconds += self.gripper_time_s * self.time_scale
+        super().set_gripper(state)
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(q / 100 * (len(ordered) - 1)))]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--parts", type=int, default=10)
+    p.add_argument("--time-scale", type=float, default=1.0)
+    p.add_argument("--fps", type=float, default=17.0)
+    p.add_argument("--width", type=int, default=2448)
+    p.add_argument("--height", type=int, default=2050)
+    args = p.parse_args(argv)
+
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    tmp = Path(tempfile.mkdtemp(prefix="gui-bench-"))
+    config = sim_config(
+        tmp / "jobs.sqlite",
+        parts=args.parts,
+        time_scale=args.time_scale,
+        fps=args.fps,
+        width=args.width,
+        height=args.height,
+    )
+    parts = build_cell(config)
+    parts.arm = TimedSimArm(
+        parts.world, speed_mm_s=config.arm.speed_mm_s, time_scale=config.arm.time_scale
+    )
+    services = make_services(parts, None)
+    window = MainWindow(services)
+    window.resize(1500, 950)
+    window.show()
+    services.start()
+
+    gaps: list[float] = []
+    last = [time.perf_counter()]
+    measuring = [False]
+
+    def tick() -> None:
+        now = time.perf_counter()
+        if measuring[0]:
+            gaps.append(now - last[0])
+        last[0] = now
+
+    probe = QTimer()
+    probe.setInterval(0)
+    probe.timeout.connect(tick)
+    probe.start()
+
+    def spin_until(condition, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            app.processEvents()
+            time.sleep(0.001)  # the benchmark's own loop, outside the measured timer gaps
+        return True
+
+    try:
+        if not spin_until(lambda: window.view.frames_shown > 5, 30):
+            print("the live view showed no frames", file=sys.stderr)
+            return 1
+        received = [0]
+        services.camera.preview_ready.connect(lambda _p: received.__setitem__(0, received[0] + 1))
+        done: list[dict] = []
+        services.job.finished.connect(done.append)
+        shown0, camera0 = window.view.frames_shown, services.camera._worker.meter
+        grabbed0 = _grabbed(services)
+        t0 = time.monotonic()
+        measuring[0] = True
+        last[0] = time.perf_counter()
+        window.job_panel.start_button.click()
+        budget = job_budget_s(parts.arm, config, args.parts, slack_s=60)
+        if not spin_until(lambda: bool(done), budget):
+            print(f"the job did not finish within {budget:.0f} s", file=sys.stderr)
+            return 1
+        wall = time.monotonic() - t0
+        measuring[0] = False
+        del camera0
+        shown = window.view.frames_shown - shown0
+        delivered = received[0]
+        grabbed = _grabbed(services) - grabbed0
+        summary = done[0]
+    finally:
+        probe.stop()
+        window.close()
+        services.shutdown()
+        window.deleteLater()
+        app.processEvents()
+
+    own = parts.arm.own_seconds
+    overhead = wall - own
+    lag_ms = [1000 * g for g in gaps]
+    rows = [
+        ("camera frames", f"{args.width}x{args.height} at {args.fps:g} fps", ""),
+        ("frames produced by the camera clock / s", f"{grabbed / wall:.1f}", ""),
+        ("frames grabbed and delivered to the window / s", f"{delivered / wall:.1f}", ""),
+        ("frames shown / s", f"{shown / wall:.1f}", f"all ({args.fps:g})"),
+        ("frames shown / delivered / produced", f"{shown} / {delivered} / {grabbed}", ""),
+        ("event-loop lag p50 (ms)", f"{percentile(lag_ms, 50):.2f}", ""),
+        ("event-loop lag p99 (ms)", f"{percentile(lag_ms, 99):.1f}", "<= 50"),
+        ("event-loop lag max (ms)", f"{max(lag_ms):.1f}", ""),
+        (
+            "job",
+            f"{summary['state']}, {summary['parts_found']} found, {summary['parts_left']} left",
+            "",
+        ),
+        ("job wall time (s)", f"{wall:.2f}", ""),
+        ("arm's own motion time (s)", f"{own:.2f}", ""),
+        ("software overhead (s)", f"{overhead:.2f}", ""),
+        ("software overhead (% of job)", f"{100 * overhead / wall:.1f}", "<= 5"),
+    ]
+    phases = summary["phase_seconds"]
+    rows.append(("phases (s)", ", ".join(f"{k} {v:.2f}" for k, v in phases.items()), ""))
+    print(
+        f"GUI during a simulated job ({args.parts} parts, arm time scale {args.time_scale:g},"
+        f" {os.cpu_count()} CPUs)\n"
+    )
+    print("| measure | value | target |")
+    print("|---|---|---|")
+    for name, value, target in rows:
+        print(f"| {name} | {value} | {target} |")
+    return 0
+
+
+def _grabbed(services) -> int:
+    return services.camera.latest.latest().frame_id + 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,57 @@
+"""``sorter-gui`` as a user starts it: a real process on the simulated cell (offscreen)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from PySide6.QtGui import QImage
+
+from sorter_gui.cell.backends import build_cell
+from sorter_gui.cell.testing import job_budget_s, sim_config
+from sorter_gui.config import save_toml
+
+
+def run(*args: str, timeout: float = 90) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    return subprocess.run(
+        [sys.executable, "-m", "sorter_gui.app", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def test_gui_runs_a_job_and_saves_a_screenshot(tmp_path: Path):
+    config = tmp_path / "cell.toml"
+    cfg = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.05)
+    save_toml(config, cfg)
+    # start-up (~1.5 s before Start is clicked) plus the job's budget from the arm's timing
+    quit_after = 3.0 + job_budget_s(build_cell(cfg).arm, cfg, 3, slack_s=5.0)
+    shot = tmp_path / "shot.png"
+    proc = run(
+        "--config",
+        str(config),
+        "--start-job",
+        "--quit-after",
+        f"{quit_after:.1f}",
+        "--screenshot",
+        str(shot),
+        timeout=quit_after + 60,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "job picking" in proc.stderr
+    assert "job done: table clear" in proc.stderr
+    image = QImage(str(shot))
+    assert not image.isNull() and image.width() >= 800
+
+
+def test_bad_config_is_one_line(tmp_path: Path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[camera]\nfps = 0\n")
+    proc = run("--config", str(bad))
+    assert proc.returncode == 2
+    assert "camera.fps" in proc.stderr and "Traceback" not in proc.stderr
