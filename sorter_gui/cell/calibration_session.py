@@ -60,6 +60,7 @@ log = logging.getLogger(__name__)
 # Where the arm goes for a grid before any fit exists (mm, arm frame): in front of the base,
 # inside a DOBOT Magician's reach, where a camera over the table normally looks.
 DEFAULT_GRID_REGION_MM = (170.0, -70.0, 275.0, 70.0)
+SAME_PLACE_MM = 0.5  # a new point this close to an old one is the same place again
 
 
 @dataclass(frozen=True)
@@ -646,6 +647,13 @@ class CalibrationSession(QObject):
 
     @Slot(object)
     def _on_pair(self, pair: PointPair) -> None:
+        for i, other in enumerate(self.points):
+            if math.dist(other.arm, pair.arm) < SAME_PLACE_MM:
+                self.error.emit(
+                    f"the arm is where point {i + 1} was ({pair.arm[0]:.1f}, {pair.arm[1]:.1f}) "
+                    "mm: move it first (or remove that point to redo it)"
+                )
+                return
         self.points.append(pair)
         self._points_changed()
 

@@ -34,6 +34,7 @@ from PySide6.QtWidgets import (
     QGridLayout,
     QGroupBox,
     QHBoxLayout,
+    QHeaderView,
     QLabel,
     QPushButton,
     QRadioButton,
@@ -51,6 +52,7 @@ from sorter_gui.cell.calibration_session import CalibrationSession, TestResult
 from sorter_gui.widgets.live_view import LiveView
 
 ARROW_GAIN = 20.0  # residual arrows are drawn this many times longer than the residual
+MAX_ARROW_PX = 150.0  # longer arrows are cut to this (frame pixels)
 CLICK_SLOP_PX = 4  # a press and release closer than this (screen px) is a click, not a drag
 COLUMNS = ("#", "from", "u px", "v px", "x mm", "y mm", "residual mm", "held-out mm", "")
 
@@ -90,8 +92,13 @@ class CalibrationLayer(QGraphicsItem):
         if fit is not None and len(fit.pixels) == len(points):
             predicted = fit.mapping.table_to_pixel(fit.arm)
             for (u, v), (pu, pv), out in zip(points, predicted, fit.outliers, strict=True):
-                tip = QPointF(u + ARROW_GAIN * (pu - u), v + ARROW_GAIN * (pv - v))
-                self.arrows.append((QPointF(u, v), tip, bool(out)))
+                # Outliers are far off already: drawn to scale, the others magnified.
+                gain = 1.0 if out else ARROW_GAIN
+                du, dv = gain * (pu - u), gain * (pv - v)
+                length = math.hypot(du, dv)
+                if length > MAX_ARROW_PX:
+                    du, dv = du * MAX_ARROW_PX / length, dv * MAX_ARROW_PX / length
+                self.arrows.append((QPointF(u, v), QPointF(u + du, v + dv), bool(out)))
         self.update()
 
     def paint(
@@ -267,6 +274,7 @@ class CalibrationDialog(QDialog):
         self.table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
         self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
         self.table.verticalHeader().setVisible(False)
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
         col.addWidget(self.table, 1)
 
         files = QHBoxLayout()
@@ -284,7 +292,8 @@ class CalibrationDialog(QDialog):
         self.status.setWordWrap(True)
         col.addWidget(self.status)
         self.legend = QLabel(
-            f"arrows: residual × {ARROW_GAIN:g} (orange; red = outlier); green cross: marker",
+            f"arrows: residual × {ARROW_GAIN:g} (orange), outliers to scale (red); "
+            "green cross: the marker last detected",
             side,
         )
         self.legend.setWordWrap(True)

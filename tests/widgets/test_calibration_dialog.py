@@ -90,8 +90,15 @@ def test_whole_workflow_on_the_simulated_cell(qtbot, dialog, services, cell_conf
     assert tip.x() == pytest.approx(start.x() + ARROW_GAIN * (predicted[0] - start.x()))
     assert layer.marker is not None
 
-    # 2. A clicked point pairs the clicked pixel with where the arm is now (the last grid point).
+    # 2. A clicked point pairs the clicked pixel with where the arm is now; not twice in one place.
     pose = arm.pose()
+    with qtbot.waitSignal(session.error, timeout=ms(10)):
+        click_pixel(qtbot, d, *true.table_to_pixel([[pose.x, pose.y]])[0])
+    assert "the arm is where point 9 was" in d.last_error and len(session.points) == 9
+    pose = Pose(240.0, 30.0, -45.0, 0.0)
+    services.arm.call(lambda a: a.move_to(pose), "move").result(
+        arm.motion_time(arm.pose(), pose) + 10
+    )
     u, v = true.table_to_pixel([[pose.x, pose.y]])[0]
     with qtbot.waitSignal(session.points_changed, timeout=ms(10)):
         click_pixel(qtbot, d, u, v)
