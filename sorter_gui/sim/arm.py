@@ -68,12 +68,14 @@ def profile_distance(length: float, speed: float, acceleration: float, t: float)
     return 0.5 * acceleration * ramp * ramp + speed * (t - ramp)
 
 
-def _along(points: list[Pose], legs: list[float], s: float, r: float) -> Pose:
+def _along(points: list[Pose], legs: list[float], s: float, j4: float) -> Pose:
+    """The pose ``s`` mm along the polyline with the wrist servo at ``j4`` degrees."""
     for p, q, leg in zip(points, points[1:], legs, strict=False):
         if s <= leg or q is points[-1]:
             f = 0.0 if leg <= 0 else min(s / leg, 1.0)
-            return Pose(p.x + (q.x - p.x) * f, p.y + (q.y - p.y) * f, p.z + (q.z - p.z) * f,
-                        wrap_degrees(r))  # fmt: skip
+            x, y = p.x + (q.x - p.x) * f, p.y + (q.y - p.y) * f
+            r = wrap_degrees(j4 + math.degrees(math.atan2(y, x)))
+            return Pose(x, y, p.z + (q.z - p.z) * f, r)
         s -= leg
     return points[-1]
 
@@ -167,7 +169,7 @@ class SimArm(Arm):
     def _duration(self, points: list[Pose]) -> tuple[float, float]:
         """(path length mm, unscaled seconds) of a move through ``points``."""
         length = sum(p.distance_to(q) for p, q in itertools.pairwise(points))
-        turn = abs(wrap_degrees(points[-1].r - points[0].r))
+        turn = abs(self.limits.j4_of(points[-1]) - self.limits.j4_of(points[0]))
         seconds = max(
             segment_time(length, self.speed_mm_s, self.acceleration_mm_s2),
             turn / self.rotation_speed_deg_s,
@@ -194,7 +196,9 @@ class SimArm(Arm):
         duration = seconds * self.time_scale
         legs = [p.distance_to(q) for p, q in itertools.pairwise(points)]
         start, end = points[0], points[-1]
-        turn = wrap_degrees(end.r - start.r)
+        # the wrist servo (j4 = r - base angle) turns linearly, as the DOBOT's does, so it never
+        # leaves its range on the way
+        j4_start, j4_end = self.limits.j4_of(start), self.limits.j4_of(end)
         t0 = time.monotonic()
         while True:
             elapsed = time.monotonic() - t0
@@ -204,7 +208,8 @@ class SimArm(Arm):
                 return
             # time on the speed profile (stretched when the rotation takes longer)
             s = profile_distance(length, self.speed_mm_s, self.acceleration_mm_s2, f * natural)
-            self._set_pose(_along(points, legs, s, start.r + turn * (s / length if length else f)))
+            progress = s / length if length else f
+            self._set_pose(_along(points, legs, s, j4_start + (j4_end - j4_start) * progress))
             if self._estop.wait(min(self.update_interval_s, duration - elapsed)):
                 raise ArmStopped(
                     f"emergency stop: motion to {end} aborted at {self.world.tool_pose}"

@@ -269,3 +269,16 @@ def test_a_jump_lifts_travels_high_and_descends() -> None:
     middle = [p for p in seen if -30.0 < p.y < 30.0]
     assert middle and all(p.z == pytest.approx(-20.0) for p in middle)
     assert max(p.z for p in seen) == pytest.approx(-20.0)
+
+
+def test_the_wrist_stays_inside_its_range_during_a_big_turn() -> None:
+    seen: list[Pose] = []
+    world, _ = _one_part_world()
+    arm = _arm(world, time_scale=0.1, on_pose=seen.append)
+    arm.move_to(Pose(220.0, 0.0, 0.0, 130.0), MoveMode.MOVL)
+    seen.clear()
+    arm.move_to(Pose(220.0, 0.0, 0.0, -130.0), MoveMode.MOVL)  # the short way is through 180
+    assert len(seen) > 5
+    assert all(arm.limits.violation(p) is None for p in seen)
+    assert any(abs(p.r) < 30.0 for p in seen)  # it turned back through 0, not through 180
+    assert arm.pose().r == pytest.approx(-130.0)
