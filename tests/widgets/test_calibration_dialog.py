@@ -107,9 +107,22 @@ def test_whole_workflow_on_the_simulated_cell(qtbot, dialog, services, cell_conf
     assert clicked.source == "click"
     assert math.dist(clicked.pixel, (u, v)) < 3.0  # one screen pixel of the scaled view
     assert clicked.arm == pytest.approx((pose.x, pose.y))
-    d.table.selectRow(9)
-    with qtbot.waitSignal(session.points_changed, timeout=2000):
-        qtbot.mouseClick(d.remove_button, Qt.MouseButton.LeftButton)
+    # A click beside the tool tip is flagged as an outlier, in the table and on the image.
+    pose = Pose(200.0, -40.0, -45.0, 0.0)
+    services.arm.call(lambda a: a.move_to(pose), "move").result(
+        arm.motion_time(arm.pose(), pose) + 10
+    )
+    u, v = true.table_to_pixel([[pose.x, pose.y]])[0]
+    with qtbot.waitSignal(session.fit_changed, timeout=ms(10)):
+        click_pixel(qtbot, d, u + 60, v)
+    qtbot.waitUntil(lambda: session.fit is not None and len(session.fit.pixels) == 11, timeout=5000)
+    assert session.fit.outliers.tolist() == [False] * 10 + [True]
+    assert d.table.item(10, 8).text() == "outlier" and "1 outlier" in d.summary.text()
+    assert layer.arrows[10][2] is True
+    for row in (10, 9):
+        d.table.selectRow(row)
+        with qtbot.waitSignal(session.points_changed, timeout=2000):
+            qtbot.mouseClick(d.remove_button, Qt.MouseButton.LeftButton)
     assert len(session.points) == 9
 
     # 3. Test mode: a click moves the arm above the clicked pixel; the camera checks it.
@@ -230,3 +243,22 @@ def test_a_session_without_a_known_resolution_takes_it_from_the_frames(
     d.close()
     d.deleteLater()
     session.close()
+
+
+def test_stop_during_the_grid_stops_the_arm_and_the_grid(qtbot, dialog, services, cell_config):
+    d, session = dialog, dialog.session
+    arm = services.parts.arm
+    with qtbot.waitSignal(
+        session.points_changed, timeout=ms(grid_budget_s(session, arm, cell_config))
+    ):
+        qtbot.mouseClick(d.grid_button, Qt.MouseButton.LeftButton)
+    with qtbot.waitSignal(session.error, timeout=ms(grid_budget_s(session, arm, cell_config))):
+        qtbot.mouseClick(d.estop_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: not session.busy, timeout=5000)
+    assert services.arm.estopped
+    assert 1 <= len(session.points) < 9
+    assert "emergency stop" in d.last_error or "dropped" in d.last_error
+    assert d.grid_button.isEnabled() and not d.cancel_button.isEnabled()
+    with qtbot.waitSignal(session.error, timeout=2000):
+        session.visit_grid(3, 3)  # refused until the e-stop is reset
+    assert "emergency stop is active" in d.last_error
