@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import atexit
 import logging
+import signal
 import threading
 import time
 import weakref
@@ -83,6 +84,20 @@ def _close_all_at_exit() -> None:
             log.exception("closing %s at exit failed", camera)
 
 
+def _check_sigalrm() -> None:
+    # Measured with pypylon 26.10: pylon times its internal waits with SIGALRM timers and
+    # installs its own handler once. A Python SIGALRM handler installed later (signal.alarm,
+    # pytest-timeout's default method) receives those signals instead: a grab then fails with
+    # that handler's exception or never returns.
+    handler = signal.getsignal(signal.SIGALRM)
+    if callable(handler):
+        log.warning(
+            "a Python SIGALRM handler is installed (%r); pylon times its waits with SIGALRM, "
+            "so grabs may fail or hang: use timers that do not rely on signals",
+            handler,
+        )
+
+
 class BaslerCamera(Camera):
     """A Basler camera selected by serial number (or the first one found).
 
@@ -146,10 +161,17 @@ class BaslerCamera(Camera):
     def connected(self) -> bool:
         return self._cam is not None
 
+    @property
+    def instant_camera(self) -> Any:
+        """The live pylon ``InstantCamera`` (None while disconnected), for diagnostics and the
+        emulator's fault commands in tests. It is replaced on every reconnect: do not keep it."""
+        return self._cam
+
     def open(self) -> None:
         if self._opened:
             return
         self._closing.clear()
+        _check_sigalrm()
         self._connect()
         self._opened = True
         _open_cameras.add(self)
@@ -231,6 +253,10 @@ class BaslerCamera(Camera):
         self._quietly(cam.StopGrabbing)
         self._quietly(cam.Close)
         self._quietly(cam.DestroyDevice)
+        # A traceback can keep this InstantCamera alive in a reference cycle; if the garbage
+        # collector then freed our handler first, the camera's destructor would call into a
+        # dead Python object (a segfault). Deregistered, the camera no longer points at it.
+        self._quietly(lambda: cam.DeregisterConfiguration(self._handler))
 
     # --- grabbing --------------------------------------------------------------------
 

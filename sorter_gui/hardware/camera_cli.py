@@ -1,0 +1,288 @@
+"""``sorter-camera``: list cameras, show a camera's settings, grab frames to PNG files.
+
+Examples::
+
+    PYLON_CAMEMU=1 sorter-camera list
+    sorter-camera info --backend basler --serial 0815-0000
+    sorter-camera grab --backend folder --folder recorded/ --frames 10 --out /tmp/frames
+    sorter-camera grab --backend sim --frames 5 --out /tmp/sim
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+
+from sorter_gui.config import CameraConfig, ConfigError
+from sorter_gui.fileio import atomic_write_bytes, atomic_write_text
+from sorter_gui.hardware.camera import Camera, CameraDisconnected, CameraError, Frame
+from sorter_gui.log import setup_logging
+
+log = logging.getLogger(__name__)
+
+
+class UsageError(Exception):
+    """Bad command-line input; printed as one line, exit status 2."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a number above 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a number above 0, got {value}")
+    return value
+
+
+def _add_camera_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=("basler", "folder", "sim"), required=True)
+    p.add_argument("--serial", help="basler: serial number (default: the first camera found)")
+    p.add_argument("--folder", type=Path, help="folder: a folder of images or a video file")
+    p.add_argument("--settings", type=Path, help="basler: app-level settings file (TOML)")
+    p.add_argument("--fps", type=_positive_float, help="frame rate (default 17)")
+    p.add_argument("--exposure-us", type=_positive_float, help="basler: exposure time in µs")
+    p.add_argument("--gain-db", type=float, help="basler: gain in dB")
+    p.add_argument("--width", type=_positive_int, help="image width in pixels")
+    p.add_argument("--height", type=_positive_int, help="image height in pixels")
+    p.add_argument(
+        "--emulation-images",
+        type=Path,
+        help="basler emulator only: feed this image file or folder instead of the test pattern",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sorter-camera", description=__doc__.split("\n")[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p_list = sub.add_parser("list", help="list Basler cameras (emulated ones with PYLON_CAMEMU)")
+    p_list.add_argument("--json", action="store_true", help="one JSON object per camera")
+
+    p_info = sub.add_parser(
+        "info", help="without --backend: the environment; with it: the camera's settings"
+    )
+    p_info.add_argument("--backend", choices=("basler", "folder", "sim"))
+    for name in ("--serial", "--folder", "--settings", "--emulation-images"):
+        p_info.add_argument(name, type=None if name == "--serial" else Path)
+    p_info.add_argument("--fps", type=_positive_float)
+    p_info.add_argument("--exposure-us", type=_positive_float)
+    p_info.add_argument("--gain-db", type=float)
+    p_info.add_argument("--width", type=_positive_int)
+    p_info.add_argument("--height", type=_positive_int)
+    p_info.add_argument("--save-settings", type=Path, help="basler: write app-level settings")
+    p_info.add_argument("--export-pfs", type=Path, help="basler: write the camera's .pfs file")
+
+    p_grab = sub.add_parser("grab", help="grab frames to PNG files, one JSON line per frame")
+    _add_camera_options(p_grab)
+    p_grab.add_argument("--frames", type=_positive_int, required=True)
+    p_grab.add_argument("--out", type=Path, required=True, help="output folder")
+    p_grab.add_argument(
+        "--timeout", type=_positive_float, default=30.0, help="give up after this many seconds"
+    )
+    return parser
+
+
+# --- building the camera ---------------------------------------------------------------
+
+
+def _camera_config(args: argparse.Namespace) -> CameraConfig:
+    values: dict[str, Any] = {"backend": args.backend}
+    for key in ("serial", "folder", "fps", "exposure_us", "gain_db", "width", "height"):
+        value = getattr(args, key, None)
+        if value is not None:
+            values[key] = value
+    return CameraConfig.model_validate(values)
+
+
+def _basler_settings(args: argparse.Namespace, config: CameraConfig) -> Any:
+    from sorter_gui.hardware.basler import BaslerSettings, load_settings
+
+    overrides: dict[str, Any] = {}
+    if args.emulation_images is not None:
+        if not args.emulation_images.exists():
+            raise UsageError(f"--emulation-images {args.emulation_images}: no such file or folder")
+        overrides["emulation_images"] = args.emulation_images.resolve()
+    if args.settings is None:
+        return BaslerSettings.from_camera_config(config, **overrides)
+    base = load_settings(args.settings)
+    # Options given on the command line win over the file.
+    for key in ("fps", "exposure_us", "gain_db", "width", "height"):
+        if getattr(args, key, None) is not None:
+            overrides[key] = getattr(args, key)
+    return base.model_copy(update=overrides)
+
+
+def make_cli_camera(args: argparse.Namespace) -> Camera:
+    from sorter_gui.hardware.camera_factory import make_camera
+
+    if args.backend == "folder" and args.folder is None:
+        raise UsageError("--backend folder needs --folder DIR (a folder of images or a video)")
+    if args.backend != "basler":
+        for option in ("serial", "settings", "emulation_images", "exposure_us", "gain_db"):
+            if getattr(args, option, None) is not None:
+                flag = "--" + option.replace("_", "-")
+                raise UsageError(f"{flag} applies to --backend basler only")
+    config = _camera_config(args)
+    settings = _basler_settings(args, config) if args.backend == "basler" else None
+    return make_camera(config, basler_settings=settings, loop=True)
+
+
+# --- commands --------------------------------------------------------------------------
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from sorter_gui.hardware.basler import list_devices
+
+    devices = list_devices()
+    if args.json:
+        for device in devices:
+            print(json.dumps(device.as_dict()))
+        return 0
+    if not devices:
+        hint = "" if os.environ.get("PYLON_CAMEMU") else " (PYLON_CAMEMU=1 adds an emulated one)"
+        print(f"no Basler cameras found{hint}")
+        return 0
+    print(f"{'serial':<12} {'model':<18} {'class':<16} {'address':<15} name")
+    for d in devices:
+        print(
+            f"{d.serial:<12} {d.model:<18} {d.device_class:<16} {d.address or '-':<15} "
+            f"{d.user_name or d.friendly_name}{'  (emulated)' if d.emulated else ''}"
+        )
+    print("also available: --backend folder --folder DIR, --backend sim")
+    return 0
+
+
+def _environment() -> dict[str, Any]:
+    from importlib.metadata import version
+
+    from pypylon import pylon
+
+    from sorter_gui.hardware.basler import list_devices
+
+    return {
+        "pypylon": version("pypylon"),
+        "pylon": pylon.GetPylonVersionString(),
+        "opencv": cv2.__version__,
+        "PYLON_CAMEMU": os.environ.get("PYLON_CAMEMU"),
+        "basler_cameras": [d.as_dict() for d in list_devices()],
+        "backends": ["basler", "folder", "sim"],
+    }
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    if args.backend is None:
+        for option in ("save_settings", "export_pfs", "serial", "folder"):
+            if getattr(args, option) is not None:
+                raise UsageError(f"--{option.replace('_', '-')} needs --backend")
+        print(json.dumps(_environment(), indent=2))
+        return 0
+    if args.backend != "basler" and (args.save_settings or args.export_pfs):
+        raise UsageError("--save-settings and --export-pfs apply to --backend basler only")
+    camera = make_cli_camera(args)
+    with camera:
+        info = camera.info()
+        if args.save_settings is not None:
+            info["saved_settings"] = str(camera.save_settings(args.save_settings))  # type: ignore[attr-defined]
+        if args.export_pfs is not None:
+            info["exported_pfs"] = str(camera.export_pfs(args.export_pfs))  # type: ignore[attr-defined]
+    print(json.dumps(info, indent=2, default=str))
+    return 0
+
+
+def frame_record(frame: Frame, file_name: str) -> dict[str, Any]:
+    return {
+        "id": frame.frame_id,
+        "timestamp": round(frame.timestamp_s, 6),
+        "width": frame.width,
+        "height": frame.height,
+        "skipped": frame.skipped,
+        "file": file_name,
+    }
+
+
+def write_png(path: Path, image: Any) -> None:
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise CameraError(f"{path}: PNG encoding failed")
+    atomic_write_bytes(path, data.tobytes())
+
+
+def cmd_grab(args: argparse.Namespace) -> int:
+    camera = make_cli_camera(args)
+    out: Path = args.out
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    records: list[str] = []
+    deadline = time.monotonic() + args.timeout
+    with camera:
+        while len(records) < args.frames:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise CameraError(
+                    f"only {len(records)} of {args.frames} frames within --timeout {args.timeout} s"
+                )
+            try:
+                frame = camera.grab(timeout_s=min(remaining, 5.0))
+            except TimeoutError as exc:
+                log.warning("%s", exc)
+                continue
+            except CameraDisconnected as exc:  # the Basler backend reconnects on later grabs
+                log.warning("%s", exc)
+                continue
+            name = f"frame_{len(records):06d}.png"
+            write_png(out / name, frame.image)
+            line = json.dumps(frame_record(frame, name))
+            records.append(line)
+            print(line, flush=True)
+    atomic_write_text(out / "frames.jsonl", "\n".join(records) + "\n")
+    return 0
+
+
+COMMANDS = {"list": cmd_list, "info": cmd_info, "grab": cmd_grab}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    setup_logging(logging.DEBUG if args.verbose else logging.WARNING)
+    try:
+        return COMMANDS[args.command](args)
+    except UsageError as exc:
+        print(f"sorter-camera: {exc}", file=sys.stderr)
+        return 2
+    except (CameraError, ConfigError) as exc:
+        print(f"sorter-camera: {exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:  # pydantic validation of option values
+        print(f"sorter-camera: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # output piped into `head`
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
