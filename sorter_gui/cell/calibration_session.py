@@ -74,7 +74,7 @@ class PointPair:
 
 
 @dataclass(frozen=True)
-class TestResult:
+class MoveCheck:
     """Test mode: where the arm went for a clicked pixel, and where the marker was then seen."""
 
     pixel: tuple[float, float]
@@ -91,7 +91,7 @@ class CalibrationWorker(QObject):
     fit_done = Signal(object, int)  # PlanarFit, generation
     fit_failed = Signal(str, int)
     marker_seen = Signal(object)  # MarkerHit | None
-    test_done = Signal(object)  # TestResult
+    test_done = Signal(object)  # MoveCheck
     progress = Signal(int, int)  # done, total
     message = Signal(str)
     failed = Signal(str)
@@ -210,7 +210,7 @@ class CalibrationWorker(QObject):
                 err_px = math.hypot(hit.u - u, hit.v - v)
                 a, b = mapping.pixel_to_table([[u, v], [hit.u, hit.v]])
                 err_mm = float(math.hypot(*(b - a)))
-            self.test_done.emit(TestResult((u, v), target, seen, err_px, err_mm))
+            self.test_done.emit(MoveCheck((u, v), target, seen, err_px, err_mm))
 
         self._guard("test move", run)
 
@@ -222,7 +222,7 @@ class CalibrationSession(QObject):
     fit_changed = Signal(object)  # PlanarFit | None
     fit_error = Signal(str)  # why there is no fit ("" when there is one)
     marker_seen = Signal(object)  # MarkerHit | None, the latest detection
-    test_done = Signal(object)  # TestResult
+    test_done = Signal(object)  # MoveCheck
     progress = Signal(int, int)
     message = Signal(str)
     error = Signal(str)
@@ -281,7 +281,7 @@ class CalibrationSession(QObject):
         self.fit: PlanarFit | None = None
         self.fit_problem = ""
         self.last_marker: MarkerHit | None = None
-        self.last_test: TestResult | None = None
+        self.last_test: MoveCheck | None = None
         self.busy = False
         self.on_close: list[Callable[[], None]] = []
         self._cancel = threading.Event()
@@ -663,7 +663,7 @@ class CalibrationSession(QObject):
         self.marker_seen.emit(hit)
 
     @Slot(object)
-    def _on_test(self, result: TestResult) -> None:
+    def _on_test(self, result: MoveCheck) -> None:
         self.last_test = result
         self.test_done.emit(result)
         if result.error_px is not None:

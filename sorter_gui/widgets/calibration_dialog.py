@@ -48,7 +48,7 @@ from PySide6.QtWidgets import (
 
 from sorter_gui.calibration.fit import MODELS, PlanarFit
 from sorter_gui.calibration.marker import MarkerHit
-from sorter_gui.cell.calibration_session import CalibrationSession, TestResult
+from sorter_gui.cell.calibration_session import CalibrationSession, MoveCheck
 from sorter_gui.widgets.live_view import LiveView
 
 ARROW_GAIN = 20.0  # residual arrows are drawn this many times longer than the residual
@@ -73,7 +73,7 @@ class CalibrationLayer(QGraphicsItem):
         self.points: list[tuple[float, float]] = []
         self.arrows: list[tuple[QPointF, QPointF, bool]] = []  # clicked, gained tip, outlier
         self.marker: MarkerHit | None = None
-        self.test: TestResult | None = None
+        self.test: MoveCheck | None = None
         self.selected = -1
 
     def set_frame_size(self, width: int, height: int) -> None:
@@ -439,7 +439,7 @@ class CalibrationDialog(QDialog):
         self.view.calibration_layer.update()
 
     @Slot(object)
-    def _on_test(self, result: TestResult) -> None:
+    def _on_test(self, result: MoveCheck) -> None:
         self.view.calibration_layer.test = result
         self.view.calibration_layer.update()
 
