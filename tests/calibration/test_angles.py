@@ -100,3 +100,14 @@ def test_pick_pose_of_a_detection_uses_its_centre_and_direction() -> None:
 def test_non_finite_input_is_refused() -> None:
     with pytest.raises(ValueError, match="finite"):
         part_table_angle(truth(), float("nan"), 0.0, 0.0)
+
+
+def test_jacobian_matches_the_homography_derivative() -> None:
+    mapping = truth(yaw_deg=40, tilt_deg=20)
+    h = mapping.pixel_to_table_h
+    for u, v in [(0.0, 0.0), (640.0, 512.0), (1200.0, 90.0)]:
+        p = np.array([u, v, 1.0])
+        w = h[2] @ p
+        xy = h[:2] @ p / w
+        exact = (h[:2, :2] - np.outer(xy, h[2, :2])) / w
+        assert np.allclose(mapping.jacobian(u, v), exact, rtol=1e-7, atol=1e-12)
