@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import warnings
 import weakref
 
 from PySide6.QtCore import QObject, QThread, QTimer
@@ -54,14 +55,17 @@ def leaked_qt_objects() -> list[str]:
     """Registered threads still running and QTimers (made from Python) still active; what a
     test or a shut-down application must not leave behind."""
     found = [f"thread '{name}' still running" for name in running_threads()]
-    for obj in gc.get_objects():
-        if isinstance(obj, QTimer):
-            try:
-                active = obj.isActive()
-            except RuntimeError:  # deleted on the C++ side
-                continue
-            if active:
-                parent = obj.parent()
-                owner = type(parent).__name__ if parent is not None else "no parent"
-                found.append(f"timer ({owner}, every {obj.interval()} ms) still active")
+    with warnings.catch_warnings():
+        # isinstance() on some library objects (torch's deprecated aliases) warns
+        warnings.simplefilter("ignore")
+        timers = [obj for obj in gc.get_objects() if isinstance(obj, QTimer)]
+    for obj in timers:
+        try:
+            active = obj.isActive()
+        except RuntimeError:  # deleted on the C++ side
+            continue
+        if active:
+            parent = obj.parent()
+            owner = type(parent).__name__ if parent is not None else "no parent"
+            found.append(f"timer ({owner}, every {obj.interval()} ms) still active")
     return found

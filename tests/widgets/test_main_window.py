@@ -156,3 +156,39 @@ def test_bad_settings_are_refused_good_ones_saved(qtbot, window, services, tmp_p
     saved = load_app_config(tmp_path / "cell.toml")
     assert saved.arm.speed_mm_s == 150 and saved.planner.generations == 120
     assert services.planner.config.generations == 120  # planner settings apply at once
+
+
+def test_arm_panel_is_monitor_only_until_enabled(qtbot, window, services, cell_config):
+    panel = window.arm_panel
+    arm = services.parts.arm
+    window.tabs.setCurrentWidget(panel)
+    qtbot.waitUntil(
+        lambda: services.arm.connected and services.arm.last_pose is not None, timeout=5000
+    )
+    qtbot.waitUntil(lambda: "x " in panel.pose_label.text(), timeout=5000)
+    assert not panel.control_box.isEnabled()
+    assert panel.port.currentText() == "sim"
+    panel.enable.setChecked(True)
+    assert panel.control_box.isEnabled()
+    y0 = arm.pose().y
+    panel.step.setValue(10.0)
+    qtbot.mouseClick(panel.jog_buttons["y+"], Qt.MouseButton.LeftButton)
+    jog_ms = ms(arm.motion_time(arm.pose(), arm.pose()) + 5)
+    qtbot.waitUntil(lambda: arm.pose().y == pytest.approx(y0 + 10.0), timeout=jog_ms)
+    qtbot.waitUntil(lambda: panel.pose_label.text().split()[3] == f"{y0 + 10:.1f}", timeout=5000)
+    arm.raise_alarm(0x11)
+    qtbot.waitUntil(lambda: panel.alarm_label.text() == "0x11", timeout=5000)
+    qtbot.mouseClick(panel.clear_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: panel.alarm_label.text() == "none", timeout=5000)
+    panel.enable.setChecked(False)
+    assert not panel.control_box.isEnabled()
+
+
+def test_zoom_and_fit(qtbot, window, cell_config):
+    view = window.view
+    qtbot.waitUntil(lambda: view.frames_shown > 0, timeout=frame_timeout(cell_config))
+    fitted = view.transform().m11()
+    view.zoom(2.0)
+    assert view.transform().m11() == pytest.approx(2 * fitted)
+    view.fit()
+    assert view.transform().m11() == pytest.approx(fitted)

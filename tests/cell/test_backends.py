@@ -1,0 +1,55 @@
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from sorter_gui.cell.backends import build_cell, force_sim, make_bins, make_detector, make_mapping
+from sorter_gui.config import AppConfig, BinConfig, CalibrationConfig, ConfigError, DetectorConfig
+from sorter_gui.vision.classic import ClassicDetector
+
+
+def test_missing_or_broken_model_falls_back_to_classic_with_a_message(tmp_path, caplog):
+    missing = AppConfig(detector=DetectorConfig(kind="diffddet", model=tmp_path / "none.pt"))
+    with caplog.at_level(logging.WARNING):
+        assert isinstance(make_detector(missing), ClassicDetector)
+    assert "none.pt not found: using the classical detector" in caplog.text
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"not a checkpoint")
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        detector = make_detector(AppConfig(detector=DetectorConfig(model=broken)))
+    assert isinstance(detector, ClassicDetector)
+    assert "could not be loaded" in caplog.text and "broken.pt" in caplog.text
+
+
+def test_sim_cell_uses_its_known_mapping_and_bins(config):
+    parts = build_cell(config)
+    assert parts.bins == {k: tuple(v) for k, v in parts.world.bins.items()}
+    known = parts.camera.mapping()
+    np.testing.assert_allclose(parts.mapping.pixel_to_table_h, known.pixel_to_table_h)
+
+
+def test_configured_homography_and_bins_win(config, parts):
+    h = [[0.0, -0.1, 250.0], [-0.1, 0.0, 60.0], [0.0, 0.0, 1.0]]
+    cfg = config.model_copy(
+        update={"calibration": CalibrationConfig(homography=h, angle_offset_deg=5.0)}
+    )
+    mapping = make_mapping(cfg, parts.camera)
+    assert mapping.gripper_offset_deg == 5.0
+    np.testing.assert_allclose(mapping.pixel_to_table([(0.0, 0.0)])[0], (250.0, 60.0))
+    bad = config.model_copy(update={"calibration": CalibrationConfig(homography=[[0.0] * 3] * 3)})
+    with pytest.raises(ConfigError, match=r"calibration\.homography"):
+        make_mapping(bad, parts.camera)
+    moved = config.model_copy(update={"bins": {"drcode": BinConfig(x_mm=150.0, y_mm=200.0)}})
+    assert make_bins(moved, parts.world)["drcode"] == (150.0, 200.0, -20.0)
+    with pytest.raises(ConfigError, match="no bin for"):
+        make_bins(config)
+
+
+def test_force_sim():
+    config = force_sim(
+        AppConfig.model_validate({"camera": {"backend": "basler"}, "arm": {"backend": "dobot"}})
+    )
+    assert config.camera.backend == "sim" and config.arm.backend == "sim"
