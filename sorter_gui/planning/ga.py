@@ -51,22 +51,22 @@ def order_crossover(rng: np.random.Generator, first: np.ndarray, second: np.ndar
         return first.copy()
     cuts = np.sort(rng.integers(0, n, size=(pairs, 2)), axis=1)
     lo, hi = cuts[:, :1], cuts[:, 1:]
-    positions = np.arange(n)[None, :]
+    positions = np.arange(n)
     in_slice = (positions >= lo) & (positions <= hi)
-    rows = np.arange(pairs)[:, None]
-    used = np.zeros((pairs, n), dtype=bool)
-    used[np.broadcast_to(rows, (pairs, n))[in_slice], first[in_slice]] = True
+    base = (np.arange(pairs) * n)[:, None]  # flat indexing: row r, column c is r * n + c
+    used = np.zeros(pairs * n, dtype=bool)
+    used[(base + first)[in_slice]] = True
     # second, read from just after the slice and wrapping around
-    rotated_pos = (hi + 1 + positions) % n
-    rotated = second[rows, rotated_pos]
+    flat_rotated = base + (hi + 1 + positions) % n
+    rotated = second.ravel()[flat_rotated]
     # unused genes first, in their order (a stable sort of the "used" flags)
-    ranked = np.argsort(used[rows, rotated], axis=1, kind="stable")
-    fill = rotated[rows, ranked]
-    child = np.empty_like(first)
+    ranked = np.argsort(used[base + rotated], axis=1, kind="stable")
+    child = np.empty(pairs * n, dtype=first.dtype)
     # the first n - len(slice) rotated positions are exactly the positions outside the slice;
     # the rest land on the slice and are overwritten by first's slice just below
-    child[rows, rotated_pos] = fill
-    child[in_slice] = first[in_slice]
+    child[flat_rotated] = np.take_along_axis(rotated, ranked, axis=1)
+    child = child.reshape(pairs, n)
+    np.copyto(child, first, where=in_slice)
     return child
 
 

@@ -38,21 +38,28 @@ def test_order_crossover_gives_permutations(n: int) -> None:
     assert_permutations(child)
 
 
-def test_order_crossover_keeps_a_slice_of_the_first_parent() -> None:
+def reference_ox(a: list[int], b: list[int], lo: int, hi: int) -> list[int]:
+    """Textbook order crossover for one pair, gene by gene."""
+    n = len(a)
+    child: list[int | None] = [None] * n
+    child[lo : hi + 1] = a[lo : hi + 1]
+    kept = set(a[lo : hi + 1])
+    genes = [b[(hi + 1 + k) % n] for k in range(n) if b[(hi + 1 + k) % n] not in kept]
+    slots = [(hi + 1 + k) % n for k in range(n) if not lo <= (hi + 1 + k) % n <= hi]
+    for slot, gene in zip(slots, genes, strict=True):
+        child[slot] = gene
+    return child  # type: ignore[return-value]
+
+
+def test_order_crossover_matches_the_textbook_operator() -> None:
     rng = np.random.default_rng(0)
     a, b = random_population(rng, 200, 12), random_population(rng, 200, 12)
-    child = order_crossover(rng, a, b)
-    same = child == a
+    child = order_crossover(np.random.default_rng(9), a, b)
+    # the operator draws its cut points first: replay them
+    cuts = np.sort(np.random.default_rng(9).integers(0, 12, size=(200, 2)), axis=1)
     for row in range(200):
-        hits = np.nonzero(same[row])[0]
-        assert hits.size >= 1  # the slice has at least one gene
-    # and genes outside the kept slice follow the second parent's relative order
-    row = 0
-    kept = set(np.nonzero(same[row])[0])
-    rest = [g for k, g in enumerate(child[row]) if k not in kept]
-    order_in_b = [g for g in b[row] if g in rest]
-    rotation_ok = any(rest == order_in_b[k:] + order_in_b[:k] for k in range(len(rest) or 1))
-    assert rotation_ok
+        lo, hi = int(cuts[row, 0]), int(cuts[row, 1])
+        assert child[row].tolist() == reference_ox(a[row].tolist(), b[row].tolist(), lo, hi)
 
 
 @pytest.mark.parametrize("n", [2, 5, 40])
