@@ -102,31 +102,31 @@ class ClassicDetector(Detector):
         largest_odd = (min(tiny.shape[:2]) - 1) | 1
         bg_tiny = cv2.medianBlur(tiny, max(3, min(p.background_kernel | 1, largest_odd)))
         bg = cv2.resize(bg_tiny, (sw, sh), interpolation=cv2.INTER_LINEAR)
-        diff = lab.astype(np.float32) - bg.astype(np.float32)
-        diff[..., 0] *= p.lightness_weight
-        dist = np.sqrt(np.sum(diff * diff, axis=2))
-        med = float(np.median(dist))
-        mad = float(np.median(np.abs(dist - med))) * 1.4826
-        threshold = max(p.min_threshold, med + p.spread_factor * mad)
+        # per-pixel weighted Lab distance, in OpenCV calls (several times faster than numpy)
+        diff = cv2.absdiff(lab, bg).astype(np.float32)
+        weights = np.array([[p.lightness_weight**2, 1.0, 1.0]], np.float32)
+        dist = cv2.sqrt(cv2.transform(cv2.multiply(diff, diff), weights))
+        med, sigma = _robust_spread(dist)
+        threshold = max(p.min_threshold, med + p.spread_factor * sigma)
         mask = (dist > threshold).astype(np.uint8)
         lead_kernel = round(p.lead_kernel_px * sw / 1280.0) | 1
         if p.lead_kernel_px > 0 and lead_kernel >= 3:
             # thin bright lines (leads) that touch the foreground join it
             k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (lead_kernel, lead_kernel))
-            hat = cv2.morphologyEx(lab[..., 0], cv2.MORPH_TOPHAT, k).astype(np.float32)
-            hm = float(np.median(hat))
-            hs = float(np.median(np.abs(hat - hm))) * 1.4826
+            hat = cv2.morphologyEx(lab[..., 0], cv2.MORPH_TOPHAT, k)
+            hm, hs = _robust_spread(hat)
             thin = (hat > max(p.lead_min_contrast, hm + p.spread_factor * hs)).astype(np.uint8)
-            grown = mask | thin
-            count, labels = cv2.connectedComponents(grown, connectivity=8)
+            count, labels = cv2.connectedComponents(mask | thin, connectivity=8)
             keep = np.zeros(count, bool)
             keep[np.unique(labels[mask > 0])] = True
             keep[0] = False
             mask = keep[labels].astype(np.uint8)
-        mask[mask.mean(axis=1) > p.grid_fraction, :] = 0
-        mask[:, mask.mean(axis=0) > p.grid_fraction] = 0
+        rows = cv2.reduce(mask, 1, cv2.REDUCE_AVG, dtype=cv2.CV_32F).ravel()
+        cols = cv2.reduce(mask, 0, cv2.REDUCE_AVG, dtype=cv2.CV_32F).ravel()
+        mask[rows > p.grid_fraction, :] = 0
+        mask[:, cols > p.grid_fraction] = 0
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-        return mask * 255, dist / max(threshold, 1e-6)
+        return mask * 255, dist * (1.0 / max(threshold, 1e-6))
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
@@ -138,13 +138,12 @@ class ClassicDetector(Detector):
         res = w / 1280.0  # image-size factor for the pixel thresholds
         px = scale * res  # from "1280-wide pixels" to working pixels
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
         detections = []
         for contour in contours:
             if cv2.contourArea(contour) < p.min_area_px * px * px:
                 continue
             for part, (ox, oy), crop in self._split(small, mask, contour, px):
-                detection = self._describe(part, crop, hsv, strength, (ox, oy), px, scale, (w, h))
+                detection = self._describe(part, crop, small, strength, (ox, oy), px, scale, (w, h))
                 if detection is not None and detection.score >= self.score_threshold:
                     detections.append(detection)
         detections.sort(key=lambda d: -d.score)
@@ -218,7 +217,7 @@ class ClassicDetector(Detector):
         self,
         contour: np.ndarray,
         crop: np.ndarray,
-        hsv: np.ndarray,
+        small: np.ndarray,
         strength: np.ndarray,
         origin: tuple[int, int],
         px: float,
@@ -244,7 +243,9 @@ class ClassicDetector(Detector):
         local_strength = strength[oy : oy + ch, ox : ox + cw]
         body = region & (local_strength > p.colour_min_strength).astype(np.uint8) * 255
         category, colour_conf = self._category(
-            hsv[oy : oy + ch, ox : ox + cw], body if body.any() else region, width / px
+            cv2.cvtColor(small[oy : oy + ch, ox : ox + cw], cv2.COLOR_BGR2HSV),
+            body if body.any() else region,
+            width / px,
         )
         fill = area / max(rw * rh, 1e-6)
         elong = length / max(width, 1e-6)
@@ -273,6 +274,14 @@ class ClassicDetector(Detector):
         if width_px >= p.drcode_min_width_px:
             return DRCODE, min(1.0, 0.5 + (width_px - p.drcode_min_width_px) / 10.0)
         return STABILIVOLT, 1.0 - green_blue
+
+
+def _robust_spread(values: np.ndarray) -> tuple[float, float]:
+    """(median, robust sigma from the median absolute deviation) of an image's values, from
+    every third pixel each way (plenty for a threshold, and ten times faster)."""
+    sample = values[::3, ::3].astype(np.float32).ravel()
+    med = float(np.median(sample))
+    return med, float(np.median(np.abs(sample - med))) * 1.4826
 
 
 def _long_axis_angle(contour: np.ndarray) -> float:
