@@ -120,7 +120,8 @@ class FolderCamera(Camera):
         self._closed = threading.Event()
         self._lock = threading.Lock()
         self._start = 0.0
-        self._last = -1  # index (in the endless sequence) of the last frame delivered
+        self._last = -1  # index (in the endless sequence) of the last frame taken
+        self._last_delivered = -1
         self.failed = 0
 
     @property
@@ -132,7 +133,7 @@ class FolderCamera(Camera):
             return
         self._frames = self._open_source()
         self._closed.clear()
-        self._last = -1
+        self._last = self._last_delivered = -1
         self._start = time.monotonic()
         log.info(
             "folder camera: %d frames from %s at %s fps",
@@ -183,7 +184,6 @@ class FolderCamera(Camera):
             while True:
                 wanted = self._next_index(deadline, count)
                 image, label = frames.read(wanted % count)
-                skipped = wanted - self._last - 1
                 self._last = wanted
                 if image is None:
                     self.failed += 1
@@ -192,6 +192,9 @@ class FolderCamera(Camera):
                     if failed_in_row >= count:
                         raise CameraError(f"{self.source}: none of the frames can be read")
                     continue
+                # Ids are positions in the endless recording; unreadable files are gaps too.
+                skipped = wanted - self._last_delivered - 1
+                self._last_delivered = wanted
                 return Frame(
                     image=image,
                     frame_id=wanted,
