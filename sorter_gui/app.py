@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -31,6 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def user_config_path() -> Path:
+    base = Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config")
+    return base / "sorter-gui" / "cell.toml"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(logging.INFO, args.log_file)
@@ -53,7 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("sorter-gui")
-    services = make_services(parts, config_path)
+    # the shipped config stays as shipped: settings saved from it go to the user's own file
+    save_path = user_config_path() if config_path == SIM_CONFIG else config_path
+    services = make_services(parts, save_path)
     window = MainWindow(services)
     app.aboutToQuit.connect(services.shutdown)
     services.start()
@@ -61,6 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     window.show()
     # Ctrl+C in the terminal closes the window cleanly (the timer lets Python see the signal)
     signal.signal(signal.SIGINT, lambda *_: window.close())
+    signal.signal(signal.SIGTERM, lambda *_: window.close())
     keepalive = QTimer()
     keepalive.timeout.connect(lambda: None)
     keepalive.start(200)

@@ -20,7 +20,7 @@ import numpy as np
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.records import JobRecords, PickRecord
 from sorter_gui.cell.tasks import PickTask, Point3, remaining_near, tasks_from_detections
-from sorter_gui.hardware.arm import ArmError, ArmLimitError, ArmStopped, PickParams, Pose
+from sorter_gui.hardware.arm import ArmLimitError, ArmStopped, PickParams, Pose
 from sorter_gui.hardware.camera import Frame
 from sorter_gui.planning import GenerationStats, PlanItem, PlanProblem, PlanResult
 from sorter_gui.planning.problem import order_length
@@ -305,8 +305,6 @@ class SortJob:
                 if not self._stop.is_set():  # stopped from elsewhere (the arm panel, the pendant)
                     self._external_stop = str(exc)
                 raise JobCancelled from None
-            except ArmError:
-                raise
             finally:
                 elapsed = time.monotonic() - t0
                 self.phase_seconds["picking"] += elapsed

@@ -71,8 +71,12 @@ PAGES: dict[str, tuple[tuple[str, str, str], ...]] = {
 DEFAULT_LIMITS = ArmLimits()
 
 
-def semantic_problems(config: AppConfig, limits: ArmLimits = DEFAULT_LIMITS) -> list[str]:
-    """What the models alone cannot check: files, backend pairs, reachable bins."""
+def semantic_problems(
+    config: AppConfig, original: AppConfig | None = None, limits: ArmLimits = DEFAULT_LIMITS
+) -> list[str]:
+    """What the models alone cannot check: files, backend pairs, reachable bins. A model file
+    left as it was in ``original`` may be missing (the cell then falls back to the classical
+    detector, and says so); a newly chosen one must exist."""
     problems = []
     if config.camera.backend == "folder" and (
         config.camera.folder is None or not Path(config.camera.folder).exists()
@@ -80,8 +84,14 @@ def semantic_problems(config: AppConfig, limits: ArmLimits = DEFAULT_LIMITS) -> 
         problems.append(
             f"camera.folder: expected an existing folder or video, got {config.camera.folder}"
         )
-    if config.detector.kind == "diffddet" and (
-        config.detector.model is None or not Path(config.detector.model).is_file()
+    unchanged = original is not None and (
+        original.detector.kind,
+        original.detector.model,
+    ) == (config.detector.kind, config.detector.model)
+    if (
+        config.detector.kind == "diffddet"
+        and not unchanged
+        and (config.detector.model is None or not Path(config.detector.model).is_file())
     ):
         problems.append(
             f"detector.model: expected an existing DiffDDet model file, got {config.detector.model}"
@@ -203,7 +213,7 @@ class SettingsDialog(QDialog):
     def validate(self) -> AppConfig:
         """The edited config, or ``ConfigError`` with every problem, one per line."""
         config = parse_model(self.collected(), AppConfig, "settings")
-        problems = semantic_problems(config)
+        problems = semantic_problems(config, self.config)
         if problems:
             raise ConfigError("\n".join(f"settings: {p}" for p in problems))
         return config

@@ -1,0 +1,27 @@
+from __future__ import annotations
+
+from sorter_gui.config import AppConfig, BinConfig, CameraConfig, DetectorConfig
+from sorter_gui.widgets.settings_dialog import semantic_problems
+
+
+def test_cross_key_checks(tmp_path):
+    assert semantic_problems(AppConfig(detector=DetectorConfig(kind="classic"))) == []
+    missing = AppConfig(detector=DetectorConfig(kind="diffddet", model=tmp_path / "m.pt"))
+    (problem,) = semantic_problems(missing)
+    assert problem.startswith("detector.model: expected an existing DiffDDet model file")
+    # a model path left as loaded may be missing: the cell falls back to the classical one
+    assert semantic_problems(missing, original=missing) == []
+    folder = AppConfig(
+        camera=CameraConfig(backend="folder", folder=tmp_path / "none"),
+        detector=DetectorConfig(kind="classic"),
+    )
+    problems = semantic_problems(folder)
+    assert any(p.startswith("camera.folder") for p in problems)
+    assert any(p.startswith("arm.backend: the simulated arm needs") for p in problems)
+    far = AppConfig(
+        detector=DetectorConfig(kind="classic"),
+        bins={"drcode": BinConfig(x_mm=20.0, y_mm=0.0), "nails": BinConfig(x_mm=200, y_mm=0)},
+    )
+    problems = semantic_problems(far)
+    assert any(p.startswith("bins.drcode: out of the arm's reach: reach radius") for p in problems)
+    assert any(p.startswith("bins.nails: unknown category") for p in problems)
