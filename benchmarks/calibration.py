@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from sorter_gui.calibration.fit import fit_planar
+from sorter_gui.calibration.lens import calibrate_from_corners, checkerboard_object_points
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.calibration.marker import find_marker
 from sorter_gui.hardware.arm import MoveMode, Pose
@@ -152,6 +153,50 @@ def marker_table() -> str:
     )
 
 
+def lens_table(trials: int) -> str:
+    """A distorting lens (the sim's radial model): planar fit alone against a fit after the
+    correction from checkerboard corners (9 views, 0.1 px corner noise)."""
+    import cv2
+
+    world = SimWorld(mount=CameraMount(k1=-0.12, k2=0.03))
+    camera = SimCamera(world)
+    geometry = camera.geometry
+    true = camera.mapping()
+    rng = np.random.default_rng(4)
+    pattern, square = (9, 6), 25.0
+    obj = checkerboard_object_points(pattern, square)
+    views = []
+    for cx, cy in [(0, 0), (-170, -130), (170, -130), (-170, 130), (170, 130), (0, -140),
+                   (0, 140), (-190, 0), (190, 0)]:  # fmt: skip
+        rvec, tvec = rng.uniform(-0.2, 0.2, 3), np.array([cx - 100.0, cy - 62.5, 700.0])
+        pts, _ = cv2.projectPoints(obj, rvec, tvec, geometry.camera_matrix, geometry.dist_coeffs)
+        views.append(pts.reshape(-1, 2) + rng.normal(0, 0.1, (len(obj), 2)))
+    lens = calibrate_from_corners(views, pattern, square, (camera.width, camera.height))
+    grid = view_pixels(camera.width, camera.height)
+    truth_xy = true.pixel_to_table(grid)
+    lines = [
+        f"Lens k1 -0.12, k2 0.03; checkerboard fit reprojection RMS {lens.rms_px:.3f} px.\n",
+        "| points (0.5 px noise) | without lens correction: RMS / max mm | "
+        "with lens correction: RMS / max mm |",
+        "|---:|---:|---:|",
+    ]
+    for n in (9, 16, 25):
+        arm = arm_points(true, camera.width, camera.height, n)
+        ideal = true.table_to_pixel(arm)
+        cells = []
+        for use in (None, lens):
+            rmss, maxes = [], []
+            for _ in range(trials):
+                clicks = ideal + rng.normal(0, 0.5, ideal.shape)
+                fit = fit_planar(clicks, arm, lens=use, ransac_threshold_mm=20.0)
+                err = np.linalg.norm(fit.mapping.pixel_to_table(grid) - truth_xy, axis=1)
+                rmss.append(rms(err))
+                maxes.append(float(err.max()))
+            cells.append(f"{np.mean(rmss):.3f} / {np.mean(maxes):.2f}")
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def fit_time_ms(camera: SimCamera, n: int, repeats: int = 200) -> float:
     true = camera.mapping()
     arm = arm_points(true, camera.width, camera.height, n)
@@ -178,6 +223,8 @@ def main() -> None:
     print(accuracy_table(camera, args.trials, model="affine"))
     print("\n### 9 points, 0.5 px click noise: reported errors against the true error (mm)\n")
     print(held_out_table(args.trials))
+    print("\n### Lens distortion: whole-view error (mean RMS / mean max)\n")
+    print(lens_table(max(10, args.trials // 5)))
     print("\n### Automatic marker detection on rendered frames\n")
     print(marker_table())
     print(
