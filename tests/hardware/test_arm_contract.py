@@ -188,7 +188,7 @@ def test_emergency_stop_from_another_thread_aborts_the_motion(backend: Backend) 
     assert len(outcome) == 1 and isinstance(outcome[0], ArmStopped)
     stopped = arm.pose()
     assert START.x + 5 < stopped.x < target.x - 5
-    time.sleep(0.1)  # the arm stays where it stopped
+    time.sleep(2 * backend.time_scale)  # 2 s of arm time: at 10 mm/s it would go 20 mm
     assert close_to(arm.pose(), stopped, mm=0.1)
     arm.set_speed(200.0)
     arm.move_to(START)  # usable again after the stop

@@ -64,7 +64,7 @@ def test_queued_commands_wait_for_start_and_run_in_order(raw: tuple[DobotEmulato
     indices = [p.unpack_u64(a.params) for a in acks if a is not None]
     assert indices == [1, 2, 3]
     assert client.ask(p.get(p.Cmd.QUEUE_LEFT_SPACE)).params == p.pack_u32(29)  # type: ignore[union-attr]
-    time.sleep(0.05)  # nothing may run before StartExec
+    time.sleep(5 * TIME_SCALE)  # 5x the time these commands take: nothing runs before StartExec
     assert emu.executed == [] and emu.current_index == 0
     assert client.ask(p.queue_control(p.Cmd.QUEUE_START)) == p.Frame(240, 0x01)
     wait_until(lambda: emu.current_index == 3, 2.0, "the three commands to run")
@@ -81,7 +81,7 @@ def test_unreachable_target_alarms_and_pauses_the_queue(raw: tuple[DobotEmulator
     client.ask(p.ptp(p.PtpMode.MOVJ_XYZ, 400, 0, 0, 0))  # beyond the 320 mm reach
     client.ask(p.ptp(p.PtpMode.MOVJ_XYZ, 220, 0, 0, 0))
     wait_until(lambda: emu.alarms != (), 1.0, "the alarm")
-    time.sleep(0.1)
+    time.sleep(5 * TIME_SCALE)  # 5x the time the second move would take if it were not paused
     assert emu.current_index == 0 and emu.queue_length == 1  # paused, never executed
     alarms = client.ask(p.get(p.Cmd.ALARMS))
     assert alarms is not None and p.unpack_alarms(alarms.params) == (0x11,)
@@ -96,8 +96,7 @@ def test_force_stop_aborts_the_motion_and_keeps_the_queue(raw: tuple[DobotEmulat
     client.ask(p.ptp(p.PtpMode.MOVL_XYZ, 300, 0, 50, 0))
     client.ask(p.ptp(p.PtpMode.MOVL_XYZ, 250, 0, 50, 0))
     client.ask(p.queue_control(p.Cmd.QUEUE_START))
-    wait_until(lambda: emu.is_moving, 1.0, "the motion to start")
-    time.sleep(0.02)
+    wait_until(lambda: emu.pose.x > 201.0, 1.0, "the motion to get going")
     client.ask(p.queue_control(p.Cmd.QUEUE_FORCE_STOP))
     wait_until(lambda: not emu.is_moving, 1.0, "the motion to stop")
     stopped = emu.pose
