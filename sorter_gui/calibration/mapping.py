@@ -39,6 +39,8 @@ class PlanarMapping:
         if h.shape != (3, 3) or not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-12:
             raise ValueError(f"a homography must be a finite, invertible 3x3 matrix, got {h!r}")
         object.__setattr__(self, "pixel_to_table_h", h / h[2, 2])
+        if self.lens is not None and not isinstance(self.lens, LensModel):
+            raise ValueError(f"lens must be a LensModel or None, got {type(self.lens).__name__}")
 
     @property
     def table_to_pixel_h(self) -> np.ndarray:
