@@ -13,6 +13,7 @@ The test sets are generated on first use into DIR (default: $SORTER_TESTSET_CACH
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 import time
@@ -22,6 +23,7 @@ import numpy as np
 
 from sorter_gui.fileio import atomic_write_json
 from sorter_gui.vision.classic import ClassicDetector
+from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.evaluate import detect_dataset, evaluate_report
 from sorter_gui.vision.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set, testset_dir
 
@@ -30,6 +32,29 @@ RESOLUTIONS = ((640, 512), (1280, 1024))
 
 def pct(value: float | None) -> str:
     return "n/a" if value is None else f"{100.0 * value:.1f}"
+
+
+def measure_latency(
+    detector: ClassicDetector, dataset: CocoDataset, wall: list[float]
+) -> dict[str, float]:
+    """Wall time per frame (from the scoring run) and CPU time per frame (a second pass; all
+    threads of this process, so other processes' load does not inflate it)."""
+    cpu = []
+    for entry in dataset.images:
+        image = dataset.read_image(entry)
+        started = time.process_time()
+        detector.detect(image)
+        cpu.append(time.process_time() - started)
+    ms = np.array(wall) * 1000.0
+    return {
+        "mean_ms": float(ms.mean()),
+        "median_ms": float(np.median(ms)),
+        "p95_ms": float(np.percentile(ms, 95)),
+        "cpu_mean_ms": float(np.mean(cpu) * 1000.0),
+        "frames": len(ms),
+        "load_average_1min": os.getloadavg()[0],
+        "cpus": os.cpu_count() or 0,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,13 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((f"{width}x{height}", len(dataset), report.ground_truth, m))
         per_class[f"{width}x{height}"] = m["per_class"]
         if (width, height) == (1280, 1024):
-            ms = np.array(seconds) * 1000.0
-            latency = {
-                "mean_ms": float(ms.mean()),
-                "median_ms": float(np.median(ms)),
-                "p95_ms": float(np.percentile(ms, 95)),
-                "frames": len(ms),
-            }
+            latency = measure_latency(detector, dataset, seconds)
 
     print(
         f"\nClassical baseline on the synthetic test set (seed {args.seed}, {args.images} "
@@ -103,13 +122,17 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {name} | {pct(per_class['640x512'][name]['ap50'])} | "
                 f"{pct(per_class['1280x1024'][name]['ap50'])} |"
             )
-    cpu = platform.processor() or platform.machine()
-    print(f"\nLatency per 1280x1024 frame ({latency['frames']} frames, {cpu}, one process):\n")
-    print("| detector | mean ms | median ms | p95 ms | frames/s (mean) |")
-    print("|---|---:|---:|---:|---:|")
+    machine = platform.processor() or platform.machine()
+    print(
+        f"\nLatency per 1280x1024 frame ({latency['frames']} frames, one process, {machine}, "
+        f"{latency['cpus']} CPUs, load average {latency['load_average_1min']:.1f}):\n"
+    )
+    print("| detector | mean ms | median ms | p95 ms | frames/s (mean) | CPU ms per frame |")
+    print("|---|---:|---:|---:|---:|---:|")
     print(
         f"| classic | {latency['mean_ms']:.1f} | {latency['median_ms']:.1f} | "
-        f"{latency['p95_ms']:.1f} | {1000.0 / latency['mean_ms']:.1f} |"
+        f"{latency['p95_ms']:.1f} | {1000.0 / latency['mean_ms']:.1f} | "
+        f"{latency['cpu_mean_ms']:.1f} |"
     )
     if args.json is not None:
         atomic_write_json(
