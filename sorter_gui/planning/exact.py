@@ -24,11 +24,13 @@ def held_karp(costs: CostModel) -> np.ndarray:
     dp[1 << bits, bits] = costs.start
     masks_all = np.arange(full)
     popcount = ((masks_all[:, None] >> bits) & 1).sum(axis=1)
+    into = np.ascontiguousarray(costs.link.T)  # into[j, i] = link[i, j]
     for size in range(1, n):
         masks = np.nonzero(popcount == size)[0]
-        cand = dp[masks][:, :, None] + costs.link[None, :, :]  # (M, last i, next j)
-        best_i = np.argmin(cand, axis=1)
-        best = np.take_along_axis(cand, best_i[:, None, :], axis=1)[:, 0, :]
+        # (M, next j, last i): the minimum runs along the contiguous last axis
+        cand = dp[masks][:, None, :] + into[None, :, :]
+        best_i = np.argmin(cand, axis=2)
+        best = np.take_along_axis(cand, best_i[:, :, None], axis=2)[:, :, 0]
         m_idx, j_idx = np.nonzero(((masks[:, None] >> bits) & 1) == 0)
         new = masks[m_idx] | (1 << j_idx)
         dp[new, j_idx] = best[m_idx, j_idx]

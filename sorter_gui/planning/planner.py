@@ -6,8 +6,9 @@ Methods
 - ``"best"`` (default): the NN-seeded GA, with a second seed in generation 0 (the assignment
   relaxation's cycle cover patched into one tour) and a memetic step: each time the best
   individual changes it is polished by 2-opt / or-opt local search with a few perturbations
-  and put back. It stops early once the plan meets the lower bound (provably optimal); with at
-  most ``EXACT_IN_BEST`` items an exact Held-Karp solve finishes it otherwise.
+  and put back. With at most ``EXACT_IN_BEST`` items Held-Karp gives the optimum up front and
+  the result is never worse; the GA stops as soon as its plan is provably optimal (it meets
+  the lower bound or that optimum).
 - ``"nn"``: nearest neighbour alone. ``"exact"``: Held-Karp (at most ``EXACT_MAX_ITEMS`` items).
 
 Every result carries the assignment lower bound, so ``length / lower_bound - 1`` bounds how far
@@ -61,7 +62,9 @@ class PlanResult:
 
 def polish_kicks(n: int) -> int:
     # perturbations per polish: enough to fix what the descent misses, bounded for large n
-    return int(np.clip(200 // max(n, 1), 1, 10))
+    if n <= EXACT_IN_BEST:
+        return 0  # Held-Karp settles these anyway
+    return int(np.clip(200 // n, 1, 4))
 
 
 def plan(
@@ -80,10 +83,11 @@ def plan(
     """Order the picks of ``problem``; deterministic for a given ``seed``.
 
     ``generations`` bounds the GA's bred generations; it also stops after ``patience``
-    generations without a better best ("best" also stops as soon as its plan meets the lower
-    bound, which proves it optimal). ``on_generation`` gets every generation's stats
-    (generation 0 included); ``should_stop()`` returning True ends the GA between generations
-    with the best so far (``cancelled=True``).
+    generations without a better best ("best" also stops as soon as its plan is provably
+    optimal: it meets the lower bound, or the Held-Karp optimum for small n).
+    ``on_generation`` gets every generation's stats (generation 0 included);
+    ``should_stop()`` returning True ends the GA between generations with the best so far
+    (``cancelled=True``).
     """
     if method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
@@ -116,10 +120,15 @@ def plan(
     rng = np.random.default_rng(seed)
     seeds: tuple[np.ndarray, ...] = ()
     improve = None
+    exact: np.ndarray | None = None
+    target = bound
     if method == "ga-nn":
         seeds = (nearest_neighbour(costs),)
     if method == "best":
         seeds = (nearest_neighbour(costs), patched_assignment(costs))
+        # known optimum (n <= EXACT_IN_BEST) or the lower bound: reaching it ends the search
+        exact = held_karp(costs) if n <= EXACT_IN_BEST else None
+        target = bound if exact is None else max(bound, costs.length(exact))
         polish_rng = np.random.default_rng(rng.integers(2**63))
         kicks = polish_kicks(n)
 
@@ -149,18 +158,15 @@ def plan(
             stale += 1
         if stats.generation >= generations or stale >= patience:
             break
-        if method == "best" and best_length <= bound * (1 + CERTIFIED_RTOL):
+        if method == "best" and best_length <= target * (1 + CERTIFIED_RTOL):
             break  # provably optimal already: no generation can improve on it
         if should_stop is not None and should_stop():
             cancelled = True
             break
 
     assert best_order is not None
-    certified = best_length <= bound * (1 + CERTIFIED_RTOL)
-    if method == "best" and not cancelled and not certified and n <= EXACT_IN_BEST:
-        exact = held_karp(costs)
-        if costs.length(exact) < best_length - IMPROVEMENT_EPS:
-            best_order = exact
+    if method == "best" and exact is not None and costs.length(exact) < best_length:
+        best_order = exact
     return _result(costs, best_order, bound, len(history) - 1, tuple(history), method, cancelled)
 
 
