@@ -223,6 +223,10 @@ class DobotMagician(Arm):
                 log.debug("pump off on close: %s", exc)
         link.close()
 
+    def __enter__(self) -> DobotMagician:
+        self.connect()
+        return self
+
     @property
     def is_connected(self) -> bool:
         return self._link is not None and self._link.is_open

@@ -120,7 +120,7 @@ class CommandQueue:
                     frame,
                     generation=gen,
                     # a late ack of an earlier command must not pass for this one's
-                    accept=lambda f, last=last: _queued_index(f) > (last or -1),
+                    accept=_newer_than(last),
                 )
                 index = p.unpack_u64(reply.params)
             except NoReply:
@@ -254,6 +254,13 @@ class CommandQueue:
         """Wake every waiter now (they then see the new e-stop generation)."""
         self._wakeup.set()
         self._wakeup.clear()
+
+
+def _newer_than(last: int | None) -> Callable[[p.Frame], bool]:
+    def accept(frame: p.Frame) -> bool:
+        return _queued_index(frame) > (-1 if last is None else last)
+
+    return accept
 
 
 def _queued_index(frame: p.Frame) -> int:

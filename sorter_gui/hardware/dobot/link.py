@@ -274,7 +274,6 @@ def _name(frame: p.Frame) -> str:
         name = p.Cmd(frame.cmd).name
     except ValueError:
         name = f"command {frame.cmd}"
-    kind = {p.Ctrl.GET: "get", p.Ctrl.SET: "set", p.Ctrl.QUEUED: "queued set"}.get(
-        frame.ctrl, f"ctrl 0x{frame.ctrl:02X}"
-    )
+    kinds = {int(p.Ctrl.GET): "get", int(p.Ctrl.SET): "set", int(p.Ctrl.QUEUED): "queued set"}
+    kind = kinds.get(frame.ctrl, f"ctrl 0x{frame.ctrl:02X}")
     return f"{name} ({kind})"
