@@ -247,7 +247,7 @@ def _grabs(cam: BaslerCamera) -> bool:
     try:
         cam.grab(timeout_s=0.5)
         return True
-    except CameraDisconnected:
+    except (CameraDisconnected, TimeoutError):  # a reconnect can use up one grab's timeout
         return False
 
 
