@@ -81,6 +81,9 @@ class CameraConfig(StrictModel):
     gain_db: float | None = None
     width: int | None = Field(None, gt=0)
     height: int | None = Field(None, gt=0)
+    basler_settings: Path | None = Field(
+        None, description="basler only: app-level settings TOML (sorter-camera --save-settings)"
+    )
 
 
 class ArmConfig(StrictModel):
@@ -160,7 +163,12 @@ def resolve_paths(config: AppConfig, base: Path) -> AppConfig:
 
     return config.model_copy(
         update={
-            "camera": config.camera.model_copy(update={"folder": fix(config.camera.folder)}),
+            "camera": config.camera.model_copy(
+                update={
+                    "folder": fix(config.camera.folder),
+                    "basler_settings": fix(config.camera.basler_settings),
+                }
+            ),
             "detector": config.detector.model_copy(update={"model": fix(config.detector.model)}),
             "calibration": config.calibration.model_copy(
                 update={"file": fix(config.calibration.file)}

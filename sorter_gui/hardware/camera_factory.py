@@ -18,14 +18,18 @@ def make_camera(
 ) -> Camera:
     """The backend ``config.backend`` names, not yet opened.
 
-    ``basler_settings`` (a :class:`~sorter_gui.hardware.basler.BaslerSettings`) overrides the
-    settings derived from ``config``; ``world`` is the shared simulated world for ``sim``
-    (a fresh demo world is made when None).
+    ``basler_settings`` (a :class:`~sorter_gui.hardware.basler.BaslerSettings`) overrides
+    ``config.basler_settings`` (a settings file), which overrides the values in ``config``.
+    ``world`` is the shared simulated world for ``sim`` (a fresh demo world when None).
     """
     if config.backend == "basler":
-        from sorter_gui.hardware.basler import BaslerCamera, BaslerSettings
+        from sorter_gui.hardware.basler import BaslerCamera, BaslerSettings, load_settings
 
-        settings = basler_settings or BaslerSettings.from_camera_config(config)
+        settings = basler_settings
+        if settings is None and config.basler_settings is not None:
+            settings = load_settings(config.basler_settings)
+        if settings is None:
+            settings = BaslerSettings.from_camera_config(config)
         return BaslerCamera(settings, serial=config.serial)
     if config.backend == "folder":
         from sorter_gui.hardware.folder_camera import FolderCamera

@@ -229,3 +229,20 @@ def test_installed_entry_point_lists_cameras() -> None:
     )
     assert done.returncode == 0, done.stderr
     assert "0815-0000" in done.stdout and "0815-0001" not in done.stdout
+
+
+def test_app_config_can_point_at_a_saved_basler_settings_file(tmp_path: Path) -> None:
+    from sorter_gui.config import load_app_config
+    from sorter_gui.hardware.basler import BaslerSettings, save_settings
+    from sorter_gui.hardware.camera_factory import make_camera
+
+    save_settings(tmp_path / "basler.toml", BaslerSettings(exposure_us=1234.0, fps=30.0))
+    app = tmp_path / "cell.toml"
+    app.write_text(
+        '[camera]\nbackend = "basler"\nserial = "0815-0001"\nbasler_settings = "basler.toml"\n',
+        encoding="utf-8",
+    )
+    camera = make_camera(load_app_config(app).camera)
+    assert camera.settings.exposure_us == 1234.0 and camera.settings.fps == 30.0
+    with camera:
+        assert camera.info()["current"]["exposure_us"] == pytest.approx(1234.0)
