@@ -121,8 +121,7 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{detector.name}: {len(results)} detections in {len(inputs)} images, "
         f"{1000.0 * elapsed / len(inputs):.1f} ms per image"
-        + ("" if args.json is None else f"; wrote {args.json}"),
-        file=sys.stderr if args.json is None else sys.stdout,
+        + ("" if args.json is None else f"; wrote {args.json}")
     )
     return 0
 
