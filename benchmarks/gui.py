@@ -81,6 +81,17 @@ def main(argv: list[str] | None = None) -> int:
     parts.arm = TimedSimArm(
         parts.world, speed_mm_s=config.arm.speed_mm_s, time_scale=config.arm.time_scale
     )
+    render_s: list[float] = []
+    real_render = parts.camera.render
+
+    def timed_render(*a, **k):
+        t = time.perf_counter()
+        image = real_render(*a, **k)
+        render_s.append(time.perf_counter() - t)
+        return image
+
+    parts.camera.render = timed_render  # what the grab thread spends drawing the simulated table
+
     services = make_services(parts, None)
     window = MainWindow(services)
     window.resize(1500, 950)
@@ -152,6 +163,11 @@ def main(argv: list[str] | None = None) -> int:
         ("frames grabbed and delivered to the window / s", f"{delivered / wall:.1f}", ""),
         ("frames shown / s", f"{shown / wall:.1f}", f"all ({args.fps:g})"),
         ("frames shown / delivered / produced", f"{shown} / {delivered} / {grabbed}", ""),
+        (
+            "simulated-frame render in the camera thread p50 / p90 (ms)",
+            f"{1000 * percentile(render_s, 50):.0f} / {1000 * percentile(render_s, 90):.0f}",
+            "",
+        ),
         ("event-loop lag p50 (ms)", f"{percentile(lag_ms, 50):.2f}", ""),
         ("event-loop lag p99 (ms)", f"{percentile(lag_ms, 99):.1f}", "<= 50"),
         ("event-loop lag max (ms)", f"{max(lag_ms):.1f}", ""),
