@@ -34,11 +34,13 @@ from sorter_gui.hardware.basler import BaslerCamera, BaslerSettings
 from sorter_gui.hardware.camera import CameraDisconnected, Frame
 
 WIDTH, HEIGHT, FPS = 2448, 2050, 17.0
+STRATEGY_NAMES = {"latest": "LatestImageOnly", "latest_images": "LatestImages (queue 2)"}
 
 
 @dataclass
 class Run:
     source: str
+    strategy: str
     frames: int = 0
     skipped: int = 0
     failed: int = 0
@@ -89,7 +91,7 @@ class LatestSlot:
             return frame
 
 
-def run(source: str, seconds: float, warmup_s: float, folder: Path) -> Run:
+def run(source: str, strategy: str, seconds: float, warmup_s: float, folder: Path) -> Run:
     from PySide6.QtGui import QGuiApplication, QImage
 
     app = QGuiApplication.instance() or QGuiApplication([])
@@ -102,8 +104,10 @@ def run(source: str, seconds: float, warmup_s: float, folder: Path) -> Run:
         fps=FPS,
         exposure_us=10000,
         emulation_images=images,
+        grab_strategy=strategy,
+        output_queue_size=2,
     )
-    result = Run(source)
+    result = Run(source, strategy)
     slot = LatestSlot()
     stop = threading.Event()
     measuring = threading.Event()
@@ -195,10 +199,10 @@ def p95(values: list[float]) -> float:
 
 def table(runs: list[Run], seconds: float) -> str:
     head = (
-        "| emulator source | set fps | delivered fps | frames | skipped | failed "
+        "| emulator source | strategy | set fps | delivered fps | frames | skipped | failed "
         "| demosaic+copy CPU ms/frame (mean / p95) | camera thread CPU ms/frame "
-        "| preview ms/frame (mean / p95) | previews | process CPU % |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|"
+        "| preview ms/frame (mean / p95) | previews | process CPU (% of one core) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     rows = []
     for r in runs:
@@ -209,7 +213,8 @@ def table(runs: list[Run], seconds: float) -> str:
         prev = statistics.fmean(r.preview_ms) if r.preview_ms else float("nan")
         cpu_pct = 100 * r.process_cpu_s / seconds
         rows.append(
-            f"| {r.source} | {FPS:g} | {fps:.2f} | {r.frames} | {r.skipped} | {r.failed} "
+            f"| {r.source} | {STRATEGY_NAMES[r.strategy]} | {FPS:g} | {fps:.2f} "
+            f"| {r.frames} | {r.skipped} | {r.failed} "
             f"| {conv:.2f} / {p95(r.convert_cpu_ms):.2f} | {grab_cpu:.2f} "
             f"| {prev:.2f} / {p95(r.preview_ms):.2f} | {r.previews} | {cpu_pct:.0f} |"
         )
@@ -226,15 +231,23 @@ def main(argv: list[str] | None = None) -> int:
         default="both",
         help="emulator test pattern, a rendered scene fed via ImageFilename, or both",
     )
+    parser.add_argument(
+        "--with-queue",
+        action="store_true",
+        help="add a row with grab_strategy latest_images (a queue of two frames)",
+    )
     args = parser.parse_args(argv)
     sources = ["pattern", "scene"] if args.source == "both" else [args.source]
+    rows = [(source, "latest") for source in sources]
+    if args.with_queue:
+        rows.append((sources[-1], "latest_images"))
     runs = []
     bare_fps, bare_skipped = bare_pylon_fps(min(args.seconds, 5.0))
     with tempfile.TemporaryDirectory() as tmp:
-        for source in sources:
-            runs.append(run(source, args.seconds, args.warmup, Path(tmp)))
+        for source, strategy in rows:
+            runs.append(run(source, strategy, args.seconds, args.warmup, Path(tmp)))
     print(
-        f"BaslerCamera on the pylon emulator: {WIDTH}x{HEIGHT} BayerRG8, LatestImageOnly, "
+        f"BaslerCamera on the pylon emulator: {WIDTH}x{HEIGHT} BayerRG8, "
         f"{args.seconds:g} s per row, {os.cpu_count()} CPUs, cv2 threads {cv2.getNumThreads()}\n"
     )
     print(table(runs, args.seconds))

@@ -179,6 +179,17 @@ def test_slow_consumer_skips_frames_and_they_are_counted(camera: BaslerCamera) -
     assert camera.stats.skipped >= frame.skipped
 
 
+def test_latest_images_strategy_rides_out_a_late_grab(scenes: Path) -> None:
+    settings = settings_for(scenes, grab_strategy="latest_images", output_queue_size=3)
+    with BaslerCamera(settings, serial="0815-0000") as camera:
+        camera.grab(timeout_s=2.0)
+        time.sleep(0.25)  # ~12 frame periods: the queue keeps the newest three
+        late = [camera.grab(timeout_s=2.0) for _ in range(3)]
+    assert late[0].skipped >= 5
+    assert [f.skipped for f in late[1:]] == [0, 0]
+    assert [f.frame_id - late[0].frame_id for f in late] == [0, 1, 2]
+
+
 def test_failed_buffers_are_counted_not_fatal(camera: BaslerCamera) -> None:
     camera.grab(timeout_s=2.0)
     cam = camera.instant_camera

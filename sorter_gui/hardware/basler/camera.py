@@ -221,7 +221,7 @@ class BaslerCamera(Camera):
                 self._applied = features.apply_settings(
                     cam.GetNodeMap(), cam.GetTLNodeMap(), self._settings
                 )
-                cam.StartGrabbing(self._strategy())
+                self._start_grabbing(cam)
             except genicam.GenericException as exc:
                 raise CameraError(f"cannot configure Basler camera {self._serial}: {exc}") from None
         except BaseException:
@@ -237,10 +237,15 @@ class BaslerCamera(Camera):
             features.read_back(cam.GetNodeMap()),
         )
 
-    def _strategy(self) -> int:
-        if self._settings.grab_strategy == "one_by_one":
-            return pylon.GrabStrategy_OneByOne
-        return pylon.GrabStrategy_LatestImageOnly
+    def _start_grabbing(self, cam: Any) -> None:
+        strategy = self._settings.grab_strategy
+        if strategy == "one_by_one":
+            cam.StartGrabbing(pylon.GrabStrategy_OneByOne)
+        elif strategy == "latest_images":
+            cam.OutputQueueSize.Value = self._settings.output_queue_size
+            cam.StartGrabbing(pylon.GrabStrategy_LatestImages)
+        else:
+            cam.StartGrabbing(pylon.GrabStrategy_LatestImageOnly)
 
     @staticmethod
     def _quietly(call: Callable[[], Any]) -> None:
@@ -423,7 +428,7 @@ class BaslerCamera(Camera):
                 self._applied = features.apply_settings(
                     cam.GetNodeMap(), cam.GetTLNodeMap(), settings
                 )
-                cam.StartGrabbing(self._strategy())
+                self._start_grabbing(cam)
             except genicam.GenericException as exc:
                 raise CameraError(
                     f"cannot apply settings to camera {self._serial}: {exc}"
@@ -468,7 +473,7 @@ class BaslerCamera(Camera):
                     f"({self._device.get('model')}): {str(exc).strip()}"
                 ) from None
             finally:
-                cam.StartGrabbing(self._strategy())
+                self._start_grabbing(cam)
 
     # --- reporting -------------------------------------------------------------------
 

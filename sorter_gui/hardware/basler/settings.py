@@ -54,7 +54,13 @@ class BaslerSettings(StrictModel):
     reconnect_backoff_s: tuple[float, float] = Field(
         (0.25, 8.0), description="first and longest wait between reconnect tries"
     )
-    grab_strategy: Literal["latest", "one_by_one"] = "latest"
+    grab_strategy: Literal["latest", "latest_images", "one_by_one"] = Field(
+        "latest",
+        description="latest: LatestImageOnly (never lags); latest_images: the newest "
+        "output_queue_size frames (rides out a late grab, lags at most that many); "
+        "one_by_one: every frame in order",
+    )
+    output_queue_size: int = Field(2, ge=1, le=64, description="latest_images only")
 
     def effective_watchdog_s(self) -> float:
         if self.watchdog_s is not None:
