@@ -129,8 +129,12 @@ def test_nearest_neighbour_by_hand() -> None:
 
 
 @pytest.mark.parametrize("layout", ["bins", "slots", "scatter"])
-def test_every_local_search_delta_is_exact(layout: str) -> None:
-    problem = generate_instance(14, seed=7, layout=layout)
+@pytest.mark.parametrize("end", [None, (120.0, -230.0)])
+def test_every_local_search_delta_is_exact(layout: str, end) -> None:
+    from sorter_gui.planning import PlanProblem
+
+    base_problem = generate_instance(14, seed=7, layout=layout)
+    problem = PlanProblem(base_problem.start, base_problem.items, end)
     costs = CostModel.of(problem)
     rng = np.random.default_rng(0)
     for _ in range(3):
