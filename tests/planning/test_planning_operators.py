@@ -176,3 +176,18 @@ def test_converged_at() -> None:
     history = [GenerationStats(g, b, b + 1) for g, b in enumerate([9.0, 8.0, 8.0, 7.0, 7.0])]
     assert converged_at(history) == 3
     assert converged_at([]) == 0
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 30])
+def test_segment_swap_kick_keeps_the_tour_valid(n: int) -> None:
+    from sorter_gui.planning.local_search import segment_swap_kick
+
+    rng = np.random.default_rng(n)
+    tour = to_tour(rng.permutation(n))
+    changed = 0
+    for _ in range(50):
+        kicked = segment_swap_kick(rng, tour, window=10)
+        assert kicked[0] == 0 and kicked[-1] == 0
+        assert sorted(kicked.tolist()) == sorted(tour.tolist())
+        changed += not np.array_equal(kicked, tour)
+    assert changed == (50 if n >= 4 else 0)
