@@ -9,15 +9,18 @@
    that are foreground almost end to end are a cutting mat's grid lines and are cleared.
 3. Touching parts: a region is eroded step by step (leads go first, then the seams between
    bodies); when it falls into several sizeable cores, a watershed on the distance transform
-   grows them back into one region per part, kept only if every piece is part-sized.
+   grows them back into one region per part, kept only if every piece is part-sized. A region
+   that fills its rectangle poorly and does not fall apart that way is split by the local
+   orientation of its outline (structure tensor): parts crossing or touching at different
+   angles give two orientation peaks, and each peak's pixels seed one piece.
 4. Contours → minimum-area rectangle: its long side gives the continuous angle and so the
    direction class; the axis-aligned extent of the contour is the box.
 5. Category by simple features: the hue of the body pixels that stand out most from the
    background (an inductor is green or blue) and the width across the long axis (a drum coil
    is about twice as wide as a Zener diode's glass or black body).
 
-Known weaknesses, which DiffDDet does not share: parts lying side by side or crossing often stay
-one region; a soft shadow on light paper widens the box; an orange body on orange wood loses
+Known weaknesses, which DiffDDet does not share: parts lying side by side at the same angle
+stay one region; a soft shadow on light paper widens the box; an orange body on orange wood loses
 its body pixels.
 """
 
@@ -58,6 +61,10 @@ class ClassicParams:
     split_min_core_px: float = 60.0  # smallest core area (1280-wide px²) that counts as a part
     split_min_length_px: float = 36.0  # every piece of a split must be at least this long
     split_on_distance: bool = True  # watershed on the distance transform (else on colour)
+    split_by_orientation: bool = True  # split crossing parts by outline orientation
+    split_max_fill: float = 0.6  # only regions that fill their rectangle less than this
+    orientation_sigma_px: float = 8.0  # structure-tensor window (1280-wide px)
+    orientation_second_peak: float = 0.3  # the second direction's weight relative to the first
     saturation_min: int = 70
     colour_min_strength: float = 2.5  # only pixels this far from the background give colour
 
@@ -182,10 +189,59 @@ class ClassicDetector(Detector):
                 parts = self._watershed(small[y0:y1, x0:x1], region, labels, big, px)
                 if parts:
                     break
+        if not parts and p.split_by_orientation:
+            (_, _), (rw, rh), _ = cv2.minAreaRect(contour)
+            fill = cv2.contourArea(contour) / max(rw * rh, 1e-6)
+            if fill < p.split_max_fill:
+                parts = self._orientation_split(region, px)
         if not parts:
             found, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             parts = [max(found, key=cv2.contourArea)] if found else []
         return [(c, (x0, y0), region) for c in parts]
+
+    def _orientation_split(self, region: np.ndarray, px: float) -> list[np.ndarray]:
+        """Parts crossing at different angles: cluster the outline's local orientation
+        (structure tensor of the region mask) into its two strongest directions and grow each
+        back over the region; [] unless that gives part-sized pieces for both."""
+        p = self.params
+        f = cv2.GaussianBlur(region.astype(np.float32) * (1.0 / 255.0), (0, 0), 1.0)
+        gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3)
+        sigma = max(1.0, p.orientation_sigma_px * px)
+        jxx = cv2.GaussianBlur(gx * gx, (0, 0), sigma)
+        jyy = cv2.GaussianBlur(gy * gy, (0, 0), sigma)
+        jxy = cv2.GaussianBlur(gx * gy, (0, 0), sigma)
+        coherence = np.sqrt((jxx - jyy) ** 2 + 4.0 * jxy * jxy)
+        angle = (np.degrees(0.5 * np.arctan2(2.0 * jxy, jxx - jyy)) + 90.0) % 180.0
+        sel = (region > 0) & (coherence > 0.15 * float(coherence.max()))
+        if sel.sum() < 20:
+            return []
+        bins = (angle[sel] / 5.0).astype(np.int64) % 36
+        hist = np.bincount(bins, weights=coherence[sel], minlength=36)
+        hist = hist + 0.5 * (np.roll(hist, 1) + np.roll(hist, -1))
+        first = int(np.argmax(hist))
+        away = np.abs(((np.arange(36) - first) + 18) % 36 - 18) >= 6  # at least 30 degrees off
+        second = int(np.argmax(np.where(away, hist, -1.0)))
+        if hist[second] < p.orientation_second_peak * hist[first]:
+            return []
+        markers = np.zeros(region.shape, np.int32)
+        markers[region == 0] = 1
+        for label, peak in ((2, first), (3, second)):
+            centre = peak * 5.0 + 2.5
+            near = np.abs((angle - centre + 90.0) % 180.0 - 90.0) < 12.0
+            markers[sel & near] = label
+        dist = cv2.distanceTransform(region, cv2.DIST_L2, 3)
+        relief = 255 - np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255)
+        cv2.watershed(cv2.cvtColor(relief.astype(np.uint8), cv2.COLOR_GRAY2BGR), markers)
+        pieces = []
+        for label in (2, 3):
+            piece = ((markers == label) & (region > 0)).astype(np.uint8) * 255
+            found, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            sized = [c for c in found if max(cv2.minAreaRect(c)[1]) >= p.split_min_length_px * px]
+            if not sized:
+                return []
+            pieces.extend(sized)
+        return pieces
 
     def _watershed(
         self, crop: np.ndarray, region: np.ndarray, labels: np.ndarray, cores: list[int], px: float

@@ -95,3 +95,24 @@ def test_score_threshold_filters() -> None:
     kept = ClassicDetector(score_threshold=cut).detect(image)
     assert kept == [d for d in everything if d.score >= cut]
     assert 0 < len(kept) <= len(everything)
+
+
+@pytest.mark.parametrize(
+    ("first", "second"), [(0.0, 90.0), (45.0, 135.0), (0.0, 45.0), (90.0, 135.0)]
+)
+def test_crossing_parts_are_split_by_orientation(first: float, second: float) -> None:
+    image = np.full((512, 640, 3), (200, 205, 210), np.uint8)
+    truth = []
+    for angle, shift in ((first, (-8.0, 0.0)), (second, (8.0, 4.0))):
+        center = (320.0 + shift[0], 256.0 + shift[1])
+        truth.append(draw_part(image, center, 60.0, 10.0, angle, BODY[2]))
+    detections = ClassicDetector().detect(image)
+    assert len(detections) == 2
+    assert sorted(d.direction for d in detections) == sorted(
+        direction_of_angle(a) for a in (first, second)
+    )
+    boxes = np.array(
+        [[x0, y0, x1 - x0, y1 - y0] for x0, y0, x1, y1 in (d.box_xyxy for d in detections)]
+    )
+    # where the two cross, the pixels go to one of them, so the boxes are only roughly right
+    assert box_iou(np.array(truth), boxes).max(axis=1).min() >= 0.4
