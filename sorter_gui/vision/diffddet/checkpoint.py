@@ -1,0 +1,116 @@
+"""Checkpoint files: writing them atomically, reading them safely (``weights_only=True``).
+
+A checkpoint is a dict ``{"format": FORMAT, "version": 1, "model_config": {...}, "model":
+state_dict, "meta": {...}}``, plus ``optimizer``/``iteration``/``rng`` state in a training
+run's ``last.pt``.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from sorter_gui.config import ConfigError, parse_model
+from sorter_gui.fileio import atomic_write_bytes
+from sorter_gui.vision.diffddet.config import ModelConfig
+from sorter_gui.vision.diffddet.model import DiffDDet
+
+FORMAT = "sorter_gui.diffddet"
+VERSION = 1
+EXPECTED = "a DiffDDet checkpoint written by sorter-train (format 'sorter_gui.diffddet', version 1)"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be used; the message names the file and what was expected."""
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: DiffDDet,
+    meta: dict[str, Any] | None = None,
+    **training_state: Any,
+) -> Path:
+    payload: dict[str, Any] = {
+        "format": FORMAT,
+        "version": VERSION,
+        "model_config": model.cfg.model_dump(mode="json"),
+        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "meta": dict(meta or {}),
+    }
+    payload.update(training_state)
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The checked payload of a checkpoint file (tensors on the CPU)."""
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"{p}: checkpoint file not found; expected {EXPECTED}")
+    try:
+        payload = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds for corrupt or unsafe files
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(
+            f"{p}: cannot be read as a safe PyTorch checkpoint ({first[:200]}); expected {EXPECTED}"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        found = f"format {payload.get('format')!r}" if isinstance(payload, dict) else type(payload)
+        raise CheckpointError(
+            f"{p}: not a DiffDDet checkpoint (found {found}); expected {EXPECTED}"
+        )
+    if payload.get("version") != VERSION:
+        raise CheckpointError(
+            f"{p}: checkpoint version {payload.get('version')!r} is not supported; "
+            f"expected {EXPECTED}"
+        )
+    for key in ("model_config", "model"):
+        if not isinstance(payload.get(key), dict):
+            raise CheckpointError(f"{p}: checkpoint has no '{key}' table; expected {EXPECTED}")
+    return payload
+
+
+def model_config_of(payload: dict[str, Any], path: str | Path) -> ModelConfig:
+    try:
+        return parse_model(payload["model_config"], ModelConfig, f"{Path(path).name} model_config")
+    except ConfigError as exc:
+        raise CheckpointError(f"{path}: its model configuration is invalid: {exc}") from None
+
+
+def load_state(model: DiffDDet, state: dict[str, Any], path: str | Path) -> None:
+    """Load weights strictly, turning missing/unexpected/mis-shaped tensors into one error."""
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    wrong = sorted(
+        f"{k} {tuple(state[k].shape)} (expected {tuple(own[k].shape)})"
+        for k in set(own) & set(state)
+        if not isinstance(state[k], torch.Tensor) or state[k].shape != own[k].shape
+    )
+    if missing or unexpected or wrong:
+        parts = []
+        if missing:
+            parts.append(f"missing {len(missing)} tensors (e.g. {', '.join(missing[:3])})")
+        if unexpected:
+            parts.append(f"{len(unexpected)} unexpected (e.g. {', '.join(unexpected[:3])})")
+        if wrong:
+            parts.append(f"wrong shapes: {'; '.join(wrong[:3])}")
+        raise CheckpointError(
+            f"{path}: weights do not match the model its configuration describes: "
+            + ", ".join(parts)
+        )
+    model.load_state_dict(state, strict=True)
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[DiffDDet, dict]:
+    """Rebuild the network a checkpoint describes and load its weights (eval mode)."""
+    payload = read_checkpoint(path)
+    cfg = model_config_of(payload, path)
+    model = DiffDDet(cfg)
+    load_state(model, payload["model"], path)
+    model.to(device).eval()
+    return model, payload

@@ -1,0 +1,103 @@
+"""Model and training configuration of DiffDDet (pydantic over TOML).
+
+A training config file has two tables, ``[model]`` and ``[train]``; the model table is also
+stored inside every checkpoint so that a checkpoint rebuilds exactly the network it holds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from sorter_gui.config import StrictModel, load_toml
+
+DirectionLoss = Literal["sfcl", "sfcl-eq8", "focal"]
+LabelMode = Literal["directional", "combined"]
+
+
+class ModelConfig(StrictModel):
+    """The network: backbone, head, diffusion and loss settings."""
+
+    input_width: int = Field(320, ge=32, le=4096, description="network input size, pixels")
+    input_height: int = Field(256, ge=32, le=4096)
+    # backbone: a ResNet built from torchvision's blocks with configurable widths and depths
+    block: Literal["basic", "bottleneck"] = "basic"
+    layers: tuple[int, int, int, int] = (2, 2, 2, 2)
+    widths: tuple[int, int, int, int] = (16, 32, 64, 128)
+    stem_width: int = Field(16, ge=4)
+    # FPN / head
+    hidden_dim: int = Field(64, ge=8, description="FPN channels = head width d")
+    num_stages: int = Field(3, ge=1, le=12)
+    num_heads: int = Field(4, ge=1)
+    dim_feedforward: int = Field(256, ge=8)
+    dim_dynamic: int = Field(32, ge=4)
+    pooler_resolution: int = Field(7, ge=2)
+    pooler_canonical_size: float = Field(224.0, gt=0)
+    num_proposals: int = Field(100, ge=1, le=5000)
+    # diffusion
+    timesteps: int = Field(1000, ge=10)
+    signal_scale: float = Field(2.0, gt=0)
+    # labels and losses
+    label_mode: LabelMode = "directional"
+    direction_loss: DirectionLoss = "sfcl"
+    focal_alpha: float = Field(0.25, ge=0, le=1)
+    focal_gamma: float = Field(2.0, ge=0)
+    class_weight: float = 2.0
+    l1_weight: float = 5.0
+    giou_weight: float = 2.0
+    direction_weight: float = 2.0
+    prior_prob: float = Field(0.01, gt=0, lt=1)
+
+    @model_validator(mode="after")
+    def _check(self) -> ModelConfig:
+        if self.hidden_dim % self.num_heads:
+            raise ValueError(
+                f"hidden_dim ({self.hidden_dim}) must be divisible by num_heads ({self.num_heads})"
+            )
+        return self
+
+    @property
+    def num_categories(self) -> int:
+        return 3
+
+    @property
+    def num_classes(self) -> int:
+        """Width of the class tower: 3 categories, or 12 combined category x direction labels."""
+        return 12 if self.label_mode == "combined" else 3
+
+    @property
+    def has_direction_head(self) -> bool:
+        return self.label_mode == "directional"
+
+
+class TrainConfig(StrictModel):
+    """Optimisation settings."""
+
+    iterations: int = Field(6000, ge=1)
+    batch_size: int = Field(4, ge=1)
+    lr: float = Field(2.5e-4, gt=0)
+    weight_decay: float = Field(1e-4, ge=0)
+    warmup_iterations: int = Field(200, ge=0)
+    lr_drop_at: tuple[float, ...] = Field((0.75, 0.92), description="fractions of iterations")
+    grad_clip: float = Field(1.0, gt=0)
+    checkpoint_every: int = Field(250, ge=1)
+    val_every: int = Field(1000, ge=1)
+    val_images: int = Field(100, ge=1, description="at most this many val images per check")
+    log_every: int = Field(10, ge=1)
+    seed: int = 0
+    num_workers: int = Field(0, ge=0)
+    threads: int = Field(0, ge=0, description="torch CPU threads; 0 leaves torch's default")
+    augment: bool = True
+    amp: bool = Field(True, description="mixed precision, used only on CUDA")
+    max_hours: float | None = Field(None, gt=0, description="stop (resumably) after this long")
+
+
+class RunConfig(StrictModel):
+    model: ModelConfig = ModelConfig()
+    train: TrainConfig = TrainConfig()
+
+
+def load_run_config(path: str | Path) -> RunConfig:
+    return load_toml(path, RunConfig)

@@ -1,0 +1,326 @@
+"""The training loop: resumable, single process or DistributedDataParallel (torchrun).
+
+``train(...)`` runs to the configured iteration count (or ``max_hours``), writing into the run
+folder: ``last.pt`` (everything needed to resume), ``best.pt`` (weights of the best validation
+score), ``losses.jsonl``, ``val.jsonl``, ``loss_plot.png`` (the paper's Fig. 5 curves) and
+``config.toml``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
+
+from sorter_gui.config import save_toml
+from sorter_gui.fileio import atomic_write_text
+from sorter_gui.vision.dataset import CocoDataset
+from sorter_gui.vision.diffddet.checkpoint import (
+    CheckpointError,
+    load_state,
+    model_config_of,
+    read_checkpoint,
+    save_checkpoint,
+)
+from sorter_gui.vision.diffddet.config import RunConfig
+from sorter_gui.vision.diffddet.data import BatchSource
+from sorter_gui.vision.diffddet.model import DiffDDet
+from sorter_gui.vision.diffddet.validate import validate_model
+
+log = logging.getLogger(__name__)
+
+LOSS_KEYS = ("total", "box", "label", "direction")
+VAL_KEY = "category_direction_map50"
+
+
+@dataclass(frozen=True)
+class Progress:
+    iteration: int
+    iterations: int
+    losses: dict[str, float]
+    lr: float
+    seconds_per_iteration: float
+
+
+def lr_at(iteration: int, cfg: RunConfig) -> float:
+    t = cfg.train
+    factor = 1.0
+    if t.warmup_iterations and iteration < t.warmup_iterations:
+        factor = 0.001 + (1 - 0.001) * iteration / t.warmup_iterations
+    for frac in t.lr_drop_at:
+        if iteration >= frac * t.iterations:
+            factor *= 0.1
+    return t.lr * factor
+
+
+def _dist_info() -> tuple[int, int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", 0))
+    return 0, 1, 0
+
+
+def setup_distributed(device: str) -> bool:
+    """Initialise the process group when started by torchrun (WORLD_SIZE > 1)."""
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
+        return False
+    backend = "nccl" if device.startswith("cuda") else "gloo"
+    dist.init_process_group(backend=backend)
+    return True
+
+
+class _StopFlag:
+    """Set by SIGTERM/SIGINT so the loop can save a checkpoint and stop cleanly."""
+
+    def __init__(self) -> None:
+        self.stop = False
+
+    def install(self) -> None:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            try:
+                signal.signal(sig, self._handler)
+            except ValueError:  # not the main thread
+                return
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.stop = True
+
+
+def train(
+    cfg: RunConfig,
+    data: CocoDataset,
+    out_dir: str | Path,
+    val: CocoDataset | None = None,
+    resume: bool = False,
+    device: str = "cpu",
+    on_progress: Callable[[Progress], None] | None = None,
+) -> dict[str, Any]:
+    """Train; returns a summary (iterations done, best validation score, timings)."""
+    out = Path(out_dir)
+    rank, world, local_rank = _dist_info()
+    is_main = rank == 0
+    if device.startswith("cuda") and world > 1:
+        device = f"cuda:{local_rank}"
+        torch.cuda.set_device(local_rank)
+    tcfg = cfg.train
+    if tcfg.threads:
+        torch.set_num_threads(tcfg.threads)
+    torch.manual_seed(tcfg.seed)
+    last_path = out / "last.pt"
+
+    model = DiffDDet(cfg.model).to(device)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
+    use_amp = tcfg.amp and device.startswith("cuda")
+    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
+    start = 0
+    best = -1.0
+    elapsed_before = 0.0
+    if resume and last_path.is_file():
+        payload = read_checkpoint(last_path)
+        saved = model_config_of(payload, last_path)
+        if saved != cfg.model:
+            raise CheckpointError(
+                f"{last_path}: was trained with another [model] configuration than the one "
+                "given; expected the same config to resume"
+            )
+        load_state(model, payload["model"], last_path)
+        optimizer.load_state_dict(payload["optimizer"])
+        if "scaler" in payload and use_amp:
+            scaler.load_state_dict(payload["scaler"])
+        start = int(payload["iteration"])
+        best = float(payload.get("best", -1.0))
+        elapsed_before = float(payload.get("elapsed_s", 0.0))
+        log.info("resumed %s at iteration %d", last_path, start)
+    elif last_path.is_file() and is_main:
+        raise CheckpointError(
+            f"{last_path}: the run folder already holds a checkpoint; pass --resume to continue "
+            "it or choose a new --out"
+        )
+    if is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        save_toml(out / "config.toml", cfg)
+
+    net: torch.nn.Module = model
+    if world > 1:
+        # FPN levels that receive no RoI in a batch leave their output conv unused
+        net = DistributedDataParallel(
+            model,
+            device_ids=[local_rank] if "cuda" in device else None,
+            find_unused_parameters=True,
+        )
+    source = BatchSource(
+        data,
+        cfg.model.input_width,
+        cfg.model.input_height,
+        tcfg.batch_size,
+        augment=tcfg.augment,
+        seed=tcfg.seed,
+        rank=rank,
+    )
+    stop = _StopFlag()
+    if is_main:
+        stop.install()
+    t_start = time.time()
+    deadline = t_start + tcfg.max_hours * 3600 if tcfg.max_hours else None
+    window: list[dict[str, float]] = []
+    it = start
+    last_tick = time.time()
+    model.train()
+    loss_log = out / "losses.jsonl"
+
+    def checkpoint(iteration: int) -> None:
+        if not is_main:
+            return
+        meta = {"iterations": iteration, "description": f"DiffDDet run {out.name}"}
+        save_checkpoint(
+            last_path,
+            model,
+            meta,
+            optimizer=optimizer.state_dict(),
+            scaler=scaler.state_dict(),
+            iteration=iteration,
+            best=best,
+            elapsed_s=elapsed_before + time.time() - t_start,
+        )
+        write_loss_plot(loss_log, out / "loss_plot.png")
+
+    while it < tcfg.iterations:
+        lr = lr_at(it, cfg)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        images, targets = source.batch(it)
+        images = images.to(device)
+        with torch.autocast("cuda", dtype=torch.float16, enabled=use_amp):
+            losses = net(images, targets)
+        optimizer.zero_grad(set_to_none=True)
+        scaler.scale(losses["total"]).backward()
+        scaler.unscale_(optimizer)
+        torch.nn.utils.clip_grad_norm_(model.parameters(), tcfg.grad_clip)
+        scaler.step(optimizer)
+        scaler.update()
+        it += 1
+        values = {k: float(losses[k].detach()) for k in LOSS_KEYS}
+        if not all(math.isfinite(v) for v in values.values()):
+            raise FloatingPointError(f"non-finite loss at iteration {it}: {values}")
+        window.append(values)
+        if it % tcfg.log_every == 0 or it == tcfg.iterations:
+            now = time.time()
+            mean = {k: float(np.mean([w[k] for w in window])) for k in LOSS_KEYS}
+            spi = (now - last_tick) / len(window)
+            window, last_tick = [], now
+            if is_main:
+                with loss_log.open("a", encoding="utf-8") as fh:
+                    fh.write(json.dumps({"iteration": it, "lr": lr, "s_per_it": spi, **mean}))
+                    fh.write("\n")
+                if on_progress is not None:
+                    on_progress(Progress(it, tcfg.iterations, mean, lr, spi))
+        if val is not None and (it % tcfg.val_every == 0 or it == tcfg.iterations):
+            if is_main:
+                model.eval()
+                metrics = validate_model(model, val, tcfg.val_images, device)
+                model.train()
+                score = metrics["category_direction"]["map50"] or 0.0
+                record = {"iteration": it, **_flat(metrics)}
+                with (out / "val.jsonl").open("a", encoding="utf-8") as fh:
+                    fh.write(json.dumps(record) + "\n")
+                log.info("iteration %d validation %s", it, record)
+                if score > best:
+                    best = score
+                    save_checkpoint(
+                        out / "best.pt",
+                        model,
+                        {"iterations": it, "val": record, "description": f"best of {out.name}"},
+                    )
+            if world > 1:
+                dist.barrier()
+        out_of_time = deadline is not None and time.time() > deadline
+        should_stop = _agree(stop.stop or out_of_time, world, device)
+        if it % tcfg.checkpoint_every == 0 or it == tcfg.iterations or should_stop:
+            checkpoint(it)
+        if should_stop:
+            log.info("stopping at iteration %d (signal or max_hours); resume with --resume", it)
+            break
+    if is_main and val is None:
+        # without validation, the last weights are the ones to ship
+        save_checkpoint(out / "best.pt", model, {"iterations": it, "description": out.name})
+    return {
+        "iterations": it,
+        "best": best,
+        "elapsed_s": elapsed_before + time.time() - t_start,
+        "finished": it >= tcfg.iterations,
+    }
+
+
+def _agree(flag: bool, world: int, device: str) -> bool:
+    """All ranks stop together when any one wants to."""
+    if world <= 1:
+        return flag
+    t = torch.tensor([1.0 if flag else 0.0], device=device)
+    dist.all_reduce(t)
+    return bool(t.item() > 0)
+
+
+def _flat(metrics: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "category_map50": metrics["category"]["map50"],
+        "category_map50_95": metrics["category"]["map50_95"],
+        "category_direction_map50": metrics["category_direction"]["map50"],
+        "category_direction_map50_95": metrics["category_direction"]["map50_95"],
+        "direction_accuracy": metrics["direction_accuracy"],
+    }
+
+
+def read_loss_log(path: Path) -> list[dict[str, float]]:
+    if not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue  # a line cut by a crash
+    return rows
+
+
+def write_loss_plot(loss_log: Path, png: Path) -> None:
+    """Total, box, label and direction losses against iteration (the paper's Fig. 5)."""
+    rows = read_loss_log(loss_log)
+    if not rows:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    its = [r["iteration"] for r in rows]
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    for ax, key in zip(axes.flat, LOSS_KEYS, strict=True):
+        ax.plot(its, [r[key] for r in rows], lw=0.8)
+        ax.set_title(f"{key} loss")
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("iteration")
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    from sorter_gui.fileio import atomic_write_bytes
+
+    atomic_write_bytes(png, buf.getvalue())
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    atomic_write_text(path, json.dumps(summary, indent=2) + "\n")

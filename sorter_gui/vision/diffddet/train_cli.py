@@ -1,0 +1,104 @@
+"""``sorter-train``: train DiffDDet on a COCO folder written by ``sorter-dataset``.
+
+    sorter-train --data DIR [--val DIR] --config CFG --out RUN_DIR [--resume]
+
+Multi-process (DistributedDataParallel): ``torchrun --nproc_per_node N -m
+sorter_gui.vision.diffddet.train_cli ...`` (gloo on the CPU, NCCL on GPUs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+
+from sorter_gui.config import ConfigError
+from sorter_gui.vision.dataset import CocoDataset, DatasetError
+from sorter_gui.vision.diffddet.checkpoint import CheckpointError
+from sorter_gui.vision.diffddet.config import load_run_config
+from sorter_gui.vision.diffddet.train import (
+    Progress,
+    setup_distributed,
+    train,
+    write_summary,
+)
+
+log = logging.getLogger(__name__)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sorter-train", description="Train the DiffDDet detector.")
+    p.add_argument("--data", type=Path, required=True, help="training dataset folder (COCO)")
+    p.add_argument("--val", type=Path, help="validation dataset folder (COCO)")
+    p.add_argument("--config", type=Path, required=True, help="training config (TOML)")
+    p.add_argument("--out", type=Path, required=True, help="run folder for checkpoints and logs")
+    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
+    p.add_argument("--device", default=None, help="cpu, cuda, cuda:0 (default: cuda if present)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        if device.startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError(f"--device {device}: CUDA is not available")
+        cfg = load_run_config(args.config)
+        data = CocoDataset.load(args.data)
+        val = CocoDataset.load(args.val) if args.val else None
+        distributed = setup_distributed(device)
+        rank = dist.get_rank() if distributed else 0
+        bar = None
+        if rank == 0 and not args.no_progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.train.iterations, desc="sorter-train", unit="it")
+
+        def on_progress(p: Progress) -> None:
+            if bar is None:
+                return
+            bar.n = p.iteration
+            bar.set_postfix(
+                total=f"{p.losses['total']:.3f}",
+                box=f"{p.losses['box']:.3f}",
+                label=f"{p.losses['label']:.3f}",
+                direction=f"{p.losses['direction']:.3f}",
+                lr=f"{p.lr:.1e}",
+            )
+            bar.refresh()
+
+        summary = train(
+            cfg,
+            data,
+            args.out,
+            val=val,
+            resume=args.resume,
+            device=device,
+            on_progress=on_progress,
+        )
+        if bar is not None:
+            bar.close()
+        if rank == 0:
+            write_summary(args.out / "summary.json", summary)
+            print(
+                f"{'finished' if summary['finished'] else 'stopped'} at iteration "
+                f"{summary['iterations']} in {summary['elapsed_s'] / 60:.1f} min; "
+                f"checkpoints in {args.out}"
+            )
+        if distributed:
+            dist.destroy_process_group()
+        return 0
+    except (ConfigError, DatasetError, CheckpointError, ValueError) as exc:
+        print(f"sorter-train: {exc}".splitlines()[0], file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,119 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from sorter_gui.vision.detection import Detection, Detector
+from sorter_gui.vision.diffddet import CheckpointError, load_detector
+from sorter_gui.vision.diffddet.checkpoint import read_checkpoint, save_checkpoint
+from sorter_gui.vision.diffddet.config import ModelConfig
+from sorter_gui.vision.diffddet.model import DiffDDet
+
+
+@pytest.fixture
+def saved(tmp_path: Path, tiny_cfg: ModelConfig) -> tuple[Path, DiffDDet]:
+    torch.manual_seed(0)
+    model = DiffDDet(tiny_cfg)
+    path = save_checkpoint(tmp_path / "model.pt", model, {"description": "test"})
+    return path, model
+
+
+def test_round_trip_gives_the_same_weights_and_detections(saved) -> None:
+    path, model = saved
+    detector = load_detector(path, score_threshold=0.0)
+    assert isinstance(detector, Detector)
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, detector.model.state_dict()[k]), k
+    frame = np.random.default_rng(0).integers(0, 255, (64, 96, 3), dtype=np.uint8)
+    first = detector.detect(frame)
+    assert first == detector.detect(frame)  # seeded: the same frame, the same answer
+    assert all(isinstance(d, Detection) for d in first)
+
+
+def test_any_frame_size_is_scaled_back(saved) -> None:
+    path, _ = saved
+    detector = load_detector(path, score_threshold=0.0, steps=2)
+    frame = np.random.default_rng(1).integers(0, 255, (512, 640, 3), dtype=np.uint8)
+    dets = detector.detect(frame)
+    assert dets
+    for d in dets:
+        x0, y0, x1, y1 = d.box_xyxy
+        assert 0 <= x0 <= x1 <= 640 and 0 <= y0 <= y1 <= 512
+        assert 0 <= d.category < 3 and 0 <= d.direction < 4 and d.angle_deg is None
+    assert max(d.box_xyxy[2] for d in dets) > 96  # in frame pixels, not network pixels
+
+
+def test_bad_frames_are_clear_errors(saved) -> None:
+    detector = load_detector(saved[0])
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        detector.detect(np.zeros((10, 10), np.uint8))
+    with pytest.raises(ValueError, match="uint8"):
+        detector.detect(np.zeros((10, 10, 3), np.float32))
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointError, match="not found"):
+        load_detector(tmp_path / "nope.pt")
+
+
+def test_corrupt_file(tmp_path: Path, saved) -> None:
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(saved[0].read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match=r"corrupt\.pt.*expected a DiffDDet checkpoint"):
+        load_detector(bad)
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_text("hello")
+    with pytest.raises(CheckpointError, match=r"garbage\.pt"):
+        load_detector(garbage)
+
+
+def test_foreign_checkpoint(tmp_path: Path) -> None:
+    foreign = tmp_path / "resnet.pt"
+    torch.save({"conv1.weight": torch.zeros(2, 2)}, foreign)
+    with pytest.raises(CheckpointError, match=r"resnet\.pt: not a DiffDDet checkpoint"):
+        load_detector(foreign)
+
+
+def test_unsafe_pickle_is_refused(tmp_path: Path) -> None:
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "sorter_gui.diffddet", "obj": Path("x")}, evil)
+    with pytest.raises(CheckpointError, match="safe"):
+        load_detector(evil)
+
+
+def test_mismatched_weights(tmp_path: Path, saved) -> None:
+    payload = read_checkpoint(saved[0])
+    payload["model_config"]["hidden_dim"] = 64  # the weights are for 32
+    mismatched = tmp_path / "mismatched.pt"
+    torch.save(payload, mismatched)
+    with pytest.raises(CheckpointError, match="wrong shapes"):
+        load_detector(mismatched)
+    payload = read_checkpoint(saved[0])
+    del payload["model"]["head.stages.0.bbox_deltas.bias"]
+    torch.save(payload, mismatched)
+    with pytest.raises(CheckpointError, match="missing 1"):
+        load_detector(mismatched)
+
+
+def test_invalid_config_and_version(tmp_path: Path, saved) -> None:
+    payload = read_checkpoint(saved[0])
+    payload["model_config"]["num_stages"] = 0
+    path = tmp_path / "badcfg.pt"
+    torch.save(payload, path)
+    with pytest.raises(CheckpointError, match="num_stages"):
+        load_detector(path)
+    payload = read_checkpoint(saved[0])
+    payload["version"] = 99
+    torch.save(payload, path)
+    with pytest.raises(CheckpointError, match="version 99"):
+        load_detector(path)
+
+
+def test_bad_arguments(saved) -> None:
+    with pytest.raises(ValueError, match="steps"):
+        load_detector(saved[0], steps=0)
+    with pytest.raises(ValueError, match="torch device"):
+        load_detector(saved[0], device="toaster")
