@@ -230,9 +230,7 @@ class ClassicDetector(Detector):
             centre = peak * 5.0 + 2.5
             near = np.abs((angle - centre + 90.0) % 180.0 - 90.0) < 12.0
             markers[sel & near] = label
-        dist = cv2.distanceTransform(region, cv2.DIST_L2, 3)
-        relief = 255 - np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255)
-        cv2.watershed(cv2.cvtColor(relief.astype(np.uint8), cv2.COLOR_GRAY2BGR), markers)
+        cv2.watershed(_distance_relief(region), markers)
         pieces = []
         for label in (2, 3):
             piece = ((markers == label) & (region > 0)).astype(np.uint8) * 255
@@ -252,9 +250,7 @@ class ClassicDetector(Detector):
         for n, i in enumerate(cores, start=2):
             markers[labels == i] = n
         if self.params.split_on_distance:
-            dist = cv2.distanceTransform(region, cv2.DIST_L2, 3)
-            relief = 255 - np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255)
-            cv2.watershed(cv2.cvtColor(relief.astype(np.uint8), cv2.COLOR_GRAY2BGR), markers)
+            cv2.watershed(_distance_relief(region), markers)
         else:
             cv2.watershed(np.ascontiguousarray(crop), markers)
         pieces = []
@@ -330,6 +326,13 @@ class ClassicDetector(Detector):
         if width_px >= p.drcode_min_width_px:
             return DRCODE, min(1.0, 0.5 + (width_px - p.drcode_min_width_px) / 10.0)
         return STABILIVOLT, 1.0 - green_blue
+
+
+def _distance_relief(region: np.ndarray) -> np.ndarray:
+    """A 3-channel image that is darkest deep inside ``region``: watershed basins are bodies."""
+    dist = cv2.distanceTransform(region, cv2.DIST_L2, 3)
+    relief = 255 - np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255)
+    return cv2.cvtColor(relief.astype(np.uint8), cv2.COLOR_GRAY2BGR)
 
 
 def _robust_spread(values: np.ndarray) -> tuple[float, float]:
