@@ -334,22 +334,34 @@ def test_gige_heartbeat_is_set_where_the_node_exists(scenes: Path) -> None:
     assert tl.nodes["HeartbeatTimeout"].writes == [1200]
 
 
-def test_settings_save_load_and_pfs_export(camera: BaslerCamera, tmp_path: Path) -> None:
+def test_settings_save_load_and_pfs_export(
+    camera: BaslerCamera, scenes: Path, tmp_path: Path
+) -> None:
     saved = camera.save_settings(tmp_path / "camera.toml")
     assert load_settings(saved) == camera.settings
     pfs = camera.export_pfs(tmp_path / "emulator.pfs")
-    text = pfs.read_text(encoding="utf-8")
-    assert "ExposureTime\t2000" in text.replace(".000000", "").replace(".0\n", "\n") or (
-        "ExposureTime" in text
-    )
+    lines = pfs.read_text(encoding="utf-8").splitlines()
+    assert "ExposureTime\t2000.0" in lines
     assert not list(tmp_path.glob(".*tmp"))  # no scratch file left behind
+    # Other app-level settings now, then the .pfs on top: the .pfs wins ...
+    camera.apply(settings_for(scenes, exposure_us=5000.0))
+    assert camera.info()["current"]["exposure_us"] == pytest.approx(5000.0)
     camera.load_pfs(pfs)
+    assert camera.info()["current"]["exposure_us"] == pytest.approx(2000.0)
     assert camera.grab(timeout_s=2.0) is not None
+    # ... and is loaded again after a reconnect.
+    camera.instant_camera.FirePnPCallback.Execute()
+    wait_until(
+        lambda: _grabs(camera) and camera.stats.reconnects == 1, timeout_s=5.0, what="the reconnect"
+    )
+    assert camera.info()["current"]["exposure_us"] == pytest.approx(2000.0)
     bogus = tmp_path / "other-model.pfs"
     bogus.write_text("# not a pfs\nNoSuchFeature\t12\n", encoding="utf-8")
-    with pytest.raises(CameraError, match=r"other-model\.pfs: not loadable"):
+    with pytest.raises(CameraError, match=r"other-model\.pfs: not loadable on camera 0815-0001"):
         camera.load_pfs(bogus)
     assert camera.grab(timeout_s=2.0) is not None  # grabbing resumed after the failed load
+    with pytest.raises(CameraError, match=r"missing\.pfs: \.pfs file not found"):
+        camera.load_pfs(tmp_path / "missing.pfs")
 
 
 def test_settings_file_errors_name_the_file_and_key(tmp_path: Path) -> None:

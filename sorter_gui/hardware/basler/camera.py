@@ -27,9 +27,9 @@ from typing import Any, NoReturn
 
 from pypylon import genicam, pylon
 
-from sorter_gui.fileio import atomic_write_bytes
 from sorter_gui.hardware.basler import features
 from sorter_gui.hardware.basler.devices import create_instant_camera, open_error
+from sorter_gui.hardware.basler.persistence import load_pfs, save_pfs
 from sorter_gui.hardware.basler.pixels import ResultConverter
 from sorter_gui.hardware.basler.settings import BaslerSettings, save_settings
 from sorter_gui.hardware.camera import Camera, CameraDisconnected, CameraError, Frame
@@ -134,6 +134,7 @@ class BaslerCamera(Camera):
         self._handler = _RemovalHandler(self._removed.set)
         self._converter = ResultConverter()
         self._applied: features.Report = {}
+        self._pfs: Path | None = None  # a .pfs loaded by the user, reloaded on reconnect
         self._device: dict[str, Any] = {}
         self.stats = CameraStats()
         self._last_frame_id = -1
@@ -221,6 +222,8 @@ class BaslerCamera(Camera):
                 self._applied = features.apply_settings(
                     cam.GetNodeMap(), cam.GetTLNodeMap(), self._settings
                 )
+                if self._pfs is not None:
+                    load_pfs(cam.GetNodeMap(), self._pfs, self._camera_name())
                 self._start_grabbing(cam)
             except genicam.GenericException as exc:
                 raise CameraError(f"cannot configure Basler camera {self._serial}: {exc}") from None
@@ -441,39 +444,31 @@ class BaslerCamera(Camera):
 
     def export_pfs(self, path: str | Path) -> Path:
         """Write the camera's full feature set as a pylon .pfs file (for this model only)."""
-        target = Path(path)
         with self._dev_lock:
             cam = self._cam
         if cam is None:
             raise CameraError("cannot export a .pfs: the Basler camera is not connected")
-        scratch = target.with_name(f".{target.name}.pylon.tmp")
-        try:
-            pylon.FeaturePersistence.Save(str(scratch), cam.GetNodeMap())
-            return atomic_write_bytes(target, scratch.read_bytes())
-        except genicam.GenericException as exc:
-            raise CameraError(f"{target}: cannot save camera features: {exc}") from None
-        finally:
-            scratch.unlink(missing_ok=True)
+        return save_pfs(cam.GetNodeMap(), path)
 
     def load_pfs(self, path: str | Path) -> None:
-        """Load a .pfs (validated) into the camera; grabbing is stopped while it loads."""
+        """Load a .pfs (validated) into the camera; grabbing is stopped while it loads.
+
+        The file is loaded again after every reconnect, on top of the app-level settings.
+        """
         source = Path(path)
-        if not source.is_file():
-            raise CameraError(f"{source}: .pfs file not found")
         with self._grab_lock:
             cam = self._cam
             if cam is None:
                 raise CameraError("cannot load a .pfs: the Basler camera is not connected")
             cam.StopGrabbing()
             try:
-                pylon.FeaturePersistence.Load(str(source), cam.GetNodeMap(), True)
-            except genicam.GenericException as exc:
-                raise CameraError(
-                    f"{source}: not loadable on camera {self._serial} "
-                    f"({self._device.get('model')}): {str(exc).strip()}"
-                ) from None
+                load_pfs(cam.GetNodeMap(), source, self._camera_name())
+                self._pfs = source
             finally:
                 self._start_grabbing(cam)
+
+    def _camera_name(self) -> str:
+        return f"{self._serial} ({self._device.get('model', '?')})"
 
     # --- reporting -------------------------------------------------------------------
 
