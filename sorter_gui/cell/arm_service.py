@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -141,6 +142,7 @@ class ArmService(QObject):
     control_changed = Signal(bool)
     error = Signal(str)
 
+    _fed_pose = Signal(object)
     _request = Signal(object)
     _connect = Signal(object)
     _disconnect = Signal()
@@ -169,6 +171,24 @@ class ArmService(QObject):
         self._thread: QThread | None = None
 
     # --- lifecycle --------------------------------------------------------------------
+
+    def follow(
+        self, subscribe: Callable[[Callable[[Pose], None]], None], max_hz: float = 15.0
+    ) -> None:
+        """Take live poses from the driver while it moves (``subscribe(callback)``; the callback
+        runs in the arm thread), at most ``max_hz`` a second; otherwise poses are read between
+        commands only."""
+        interval = 1.0 / max_hz
+        last = [0.0]
+
+        def on_pose(pose: Pose) -> None:
+            now = time.monotonic()
+            if now - last[0] >= interval:
+                last[0] = now
+                self._fed_pose.emit(pose)  # queued to this object's (the GUI) thread
+
+        self._fed_pose.connect(self._on_pose)
+        subscribe(on_pose)
 
     def start(self, connect: bool = True) -> None:
         if self._thread is not None:

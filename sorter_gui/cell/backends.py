@@ -6,6 +6,7 @@ Shared by ``sorter-job`` and ``sorter-gui``'s composition root; no threads here.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,7 @@ from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.job import JobSettings
 from sorter_gui.cell.tasks import Point3
 from sorter_gui.config import AppConfig, ConfigError
-from sorter_gui.hardware.arm import Arm
+from sorter_gui.hardware.arm import Arm, Pose
 from sorter_gui.hardware.camera import Camera
 from sorter_gui.hardware.camera_factory import make_camera
 from sorter_gui.vision.detection import CATEGORIES, Detector
@@ -23,6 +24,21 @@ log = logging.getLogger(__name__)
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 SIM_CONFIG = PACKAGE_ROOT / "resources" / "config" / "sim_cell.toml"
+
+
+class PoseFeed:
+    """Tool poses as the driver moves (the simulated arm reports them from its own thread);
+    thread-safe publish / subscribe, no Qt."""
+
+    def __init__(self) -> None:
+        self._subscribers: list[Callable[[Pose], None]] = []
+
+    def subscribe(self, callback: Callable[[Pose], None]) -> None:
+        self._subscribers.append(callback)
+
+    def publish(self, pose: Pose) -> None:
+        for callback in tuple(self._subscribers):
+            callback(pose)
 
 
 @dataclass
@@ -34,6 +50,7 @@ class CellParts:
     mapping: PlanarMapping
     bins: dict[str, Point3]
     world: Any = None  # the SimWorld on the simulated cell
+    pose_feed: PoseFeed | None = None  # live poses during motions, where the driver has them
 
     def job_settings(self) -> JobSettings:
         return job_settings(self.config, self.mapping, self.bins)
@@ -55,14 +72,23 @@ def make_world(config: AppConfig) -> Any:
     return sim.SimWorld(sim.make_scene(seed=config.sim.seed, parts=config.sim.parts))
 
 
-def make_arm(config: AppConfig, world: Any = None, port: str | None = None) -> Arm:
+def make_arm(
+    config: AppConfig, world: Any = None, port: str | None = None, feed: PoseFeed | None = None
+) -> Arm:
     arm_cfg = config.arm
     if arm_cfg.backend == "sim":
         from sorter_gui.sim import SimArm
 
         if world is None:
             raise ConfigError("arm.backend 'sim' needs the simulated camera (camera.backend 'sim')")
-        return SimArm(world, speed_mm_s=arm_cfg.speed_mm_s, time_scale=arm_cfg.time_scale)
+        return SimArm(
+            world,
+            speed_mm_s=arm_cfg.speed_mm_s,
+            time_scale=arm_cfg.time_scale,
+            acceleration_mm_s2=arm_cfg.acceleration_mm_s2,
+            jump_height_mm=arm_cfg.jump_height_mm,
+            on_pose=None if feed is None else feed.publish,
+        )
     from sorter_gui.hardware.dobot import DobotMagician
 
     return DobotMagician(
@@ -172,8 +198,9 @@ def build_cell(config: AppConfig) -> CellParts:
     """Everything from the config, nothing opened or connected yet."""
     world = make_world(config) if "sim" in (config.camera.backend, config.arm.backend) else None
     camera = make_camera(config.camera, world=world)
-    arm = make_arm(config, world)
+    feed = PoseFeed() if config.arm.backend == "sim" else None
+    arm = make_arm(config, world, feed=feed)
     detector = make_detector(config)
     mapping = make_mapping(config, camera)
     bins = make_bins(config, world if config.arm.backend == "sim" else None)
-    return CellParts(config, camera, arm, detector, mapping, bins, world)
+    return CellParts(config, camera, arm, detector, mapping, bins, world, feed)

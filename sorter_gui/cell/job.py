@@ -244,6 +244,7 @@ class SortJob:
         self.summary["job_id"] = job_id
         if self._records:
             self._records.finish_job(job_id, self.state.value, self.summary)
+            self._records.close()  # this thread's connection
         return self.summary
 
     def _tasks(self, frame: Frame, round: int) -> list[PickTask]:

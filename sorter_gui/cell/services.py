@@ -71,6 +71,8 @@ def make_services(
             return make_arm(config, None, port)
 
     arm = ArmService(parts.arm, factory=factory)
+    if parts.pose_feed is not None:
+        arm.follow(parts.pose_feed.subscribe)
     job = JobService(
         parts.job_settings(), camera, detector, arm, plan_function(config.planner), records
     )

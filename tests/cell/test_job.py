@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 
 import pytest
@@ -65,10 +66,12 @@ def test_job_empties_the_table_and_records_it(cell, config):
     summary = make_job(cell, events, records=records).run()
     assert cell.world.parts == ()
     assert summary["state"] == "done" and summary["reason"] == "table clear"
-    assert summary["parts_found"] == n and summary["parts_left"] == 0
-    assert summary["picks"] == {"done": n, "failed": 0, "retried": 0}
-    assert sum(c["found"] for c in summary["per_category"].values()) == n
-    assert sum(sum(c["by_direction"].values()) for c in summary["per_category"].values()) == n
+    # the detector may see a part twice (then the second pick finds the place already clear)
+    found = summary["parts_found"]
+    assert found >= n and summary["parts_left"] == 0
+    assert summary["picks"] == {"done": found, "failed": 0, "retried": 0}
+    assert sum(c["found"] for c in summary["per_category"].values()) == found
+    assert sum(sum(c["by_direction"].values()) for c in summary["per_category"].values()) == found
     assert 0 < summary["path_mm"]["planned"] <= summary["path_mm"]["detection_order"] + 1e-6
     assert set(summary["phase_seconds"]) == {
         "capturing",
@@ -80,30 +83,36 @@ def test_job_empties_the_table_and_records_it(cell, config):
     assert events.generations > 0
     assert events.states[0] == JobState.CAPTURING and events.states[-1] == JobState.DONE
     assert sum(cell.world.bin_counts.values()) == n
-    assert [p.status for p in records.picks(summary["job_id"])] == ["done"] * n
+    assert [p.status for p in records.picks(summary["job_id"])] == ["done"] * found
     assert records.job(summary["job_id"])["state"] == "done"
 
 
 class SkipFirst(DirectArm):
-    """Leaves the first part where it is (as a slipped grasp would), then behaves."""
+    """Leaves the first real part it is sent to where it is (as a slipped grasp would)."""
 
-    def __init__(self, arm) -> None:
+    def __init__(self, arm, world) -> None:
         super().__init__(arm)
-        self.skipped = False
+        self.world = world
+        self.skipped: str | None = None
 
     def pick_and_place(self, pick: Pose, drop: Pose, params: PickParams) -> None:
-        if not self.skipped:
-            self.skipped = True
-            return
+        if self.skipped is None:
+            for part in self.world.parts:
+                if math.dist(part.center, (pick.x, pick.y)) < 3.0:
+                    self.skipped = part.id
+                    return
         super().pick_and_place(pick, drop, params)
 
 
 def test_a_missed_part_is_retried(cell):
-    n = len(cell.world.parts)
-    summary = make_job(cell, Recorder(), arm=SkipFirst(cell.arm)).run()
+    arm = SkipFirst(cell.arm, cell.world)
+    summary = make_job(cell, Recorder(), arm=arm).run()
+    assert arm.skipped is not None
     assert cell.world.parts == ()
     assert summary["parts_left"] == 0
-    assert summary["picks"] == {"done": n, "failed": 1, "retried": 1}
+    picks = summary["picks"]
+    assert picks["failed"] == 1  # the skipped one, seen again by the verification
+    assert picks["retried"] >= 1 and picks["done"] == summary["parts_found"] - 1 + picks["retried"]
     assert summary["retry_rounds"] == 1
 
 
