@@ -171,6 +171,47 @@ def test_bayer_is_demosaiced_with_the_swapped_opencv_pattern(
         np.testing.assert_allclose(field_colour(frame.image, k), colour, atol=8)
 
 
+@pytest.mark.parametrize(
+    "pixel_format",
+    ["BayerRG12", "BGR8Packed", "RGB8Packed", "BGRA8Packed", "RGB16Packed"],
+)
+def test_other_colour_formats_arrive_as_the_same_bgr(
+    camera: BaslerCamera, scenes: Path, pixel_format: str
+) -> None:
+    # RGB16Packed has no fast path: it goes through pylon's ImageFormatConverter.
+    camera.apply(settings_for(scenes, pixel_format=pixel_format))
+    frame = camera.grab(timeout_s=2.0)
+    assert frame.image.dtype == np.uint8 and frame.image.shape == (256, 320, 3)
+    for k, colour in enumerate(PRIMARIES.values()):
+        np.testing.assert_allclose(field_colour(frame.image, k), colour, atol=8)
+
+
+@pytest.mark.parametrize("pixel_format", ["Mono8", "Mono12"])
+def test_mono_formats_arrive_as_grey_bgr(
+    camera: BaslerCamera, scenes: Path, pixel_format: str
+) -> None:
+    camera.apply(settings_for(scenes, pixel_format=pixel_format))
+    image = camera.grab(timeout_s=2.0).image
+    assert image.shape == (256, 320, 3)
+    assert np.array_equal(image[..., 0], image[..., 1])
+    assert np.array_equal(image[..., 1], image[..., 2])
+    white = field_colour(image, 3)
+    assert white[0] > 240
+
+
+def test_bayer_code_table() -> None:
+    import cv2
+
+    from sorter_gui.hardware.basler.pixels import cv2_bayer_code
+
+    assert cv2_bayer_code("BayerRG8") == cv2.COLOR_BayerBG2BGR
+    assert cv2_bayer_code("BayerBG12") == cv2.COLOR_BayerRG2BGR
+    assert cv2_bayer_code("BayerGR8") == cv2.COLOR_BayerGB2BGR
+    assert cv2_bayer_code("BayerGB16") == cv2.COLOR_BayerGR2BGR
+    with pytest.raises(ValueError, match="not a Bayer"):
+        cv2_bayer_code("Mono8")
+
+
 def test_slow_consumer_skips_frames_and_they_are_counted(camera: BaslerCamera) -> None:
     camera.grab(timeout_s=2.0)
     time.sleep(0.25)  # the consumer is busy elsewhere for ~12 frame periods at 50 fps

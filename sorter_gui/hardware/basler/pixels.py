@@ -33,7 +33,6 @@ for _name, _layout, _bits in (
     ("Mono16", "Mono", 16),
     ("BGR8packed", "BGR", 8),
     ("RGB8packed", "RGB", 8),
-    ("BGRA8packed", "BGRA", 8),
 ):
     _value = getattr(pylon, f"PixelType_{_name}", None)
     if _value is not None:
@@ -61,8 +60,6 @@ def array_to_bgr(raw: np.ndarray, layout: str, bits: int) -> np.ndarray:
         return np.array(raw, dtype=np.uint8, copy=True)
     if layout == "RGB":
         return cv2.cvtColor(raw, cv2.COLOR_RGB2BGR)
-    if layout == "BGRA":
-        return cv2.cvtColor(raw, cv2.COLOR_BGRA2BGR)
     raise ValueError(f"unsupported pixel layout {layout!r}")
 
 
@@ -71,13 +68,18 @@ class ResultConverter:
 
     def __init__(self) -> None:
         self._pylon: Any = None
+        self._no_fast_path: set[int] = set()
 
     def to_bgr(self, result: Any) -> np.ndarray:
-        kind = _TYPES.get(int(result.GetPixelType()))
+        pixel_type = int(result.GetPixelType())
+        kind = None if pixel_type in self._no_fast_path else _TYPES.get(pixel_type)
         if kind is not None:
-            # Zero-copy view of the pylon buffer: the demosaic writes the only copy we keep.
-            with result.GetArrayZeroCopy() as raw:
-                return array_to_bgr(raw, *kind)
+            try:
+                # Zero-copy view of the pylon buffer: the demosaic writes the only copy we keep.
+                with result.GetArrayZeroCopy() as raw:
+                    return array_to_bgr(raw, *kind)
+            except ValueError:  # pypylon has no numpy view of this layout: use pylon's converter
+                self._no_fast_path.add(pixel_type)
         if self._pylon is None:
             self._pylon = pylon.ImageFormatConverter()
             self._pylon.OutputPixelFormat = pylon.PixelType_BGR8packed
