@@ -21,7 +21,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--config", type=Path, default=None, help="config TOML (default: simulated cell)"
     )
     p.add_argument("--sim", action="store_true", help="use the simulated camera and arm")
-    p.add_argument("--log-file", type=Path, default=None, help="also log to this rotating file")
+    p.add_argument(
+        "--log-file", type=Path, default=None, help=f"rotating log file (default {state_dir()})"
+    )
     p.add_argument("--start-job", action="store_true", help="start a sorting job at once")
     p.add_argument(
         "--quit-after", type=float, default=None, metavar="S", help="close the window after S s"
@@ -37,10 +39,15 @@ def user_config_path() -> Path:
     return base / "sorter-gui" / "cell.toml"
 
 
+def state_dir() -> Path:
+    base = Path(os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state")
+    return base / "sorter-gui"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    setup_logging(logging.INFO, args.log_file)
-    from PySide6.QtCore import QTimer
+    setup_logging(logging.INFO, args.log_file or state_dir() / "sorter-gui.log")
+    from PySide6.QtCore import QByteArray, QSettings, QTimer
     from PySide6.QtWidgets import QApplication
 
     from sorter_gui.cell.backends import SIM_CONFIG, build_cell, force_sim
@@ -65,7 +72,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     window = MainWindow(services)
     app.aboutToQuit.connect(services.shutdown)
     services.start()
-    window.resize(1500, 950)
+    settings = QSettings("sorter_gui", "sorter-gui")  # window geometry only
+    if not window.restoreGeometry(settings.value("geometry", QByteArray())):
+        window.resize(1500, 950)
+    app.aboutToQuit.connect(lambda: settings.setValue("geometry", window.saveGeometry()))
     window.show()
     # Ctrl+C in the terminal closes the window cleanly (the timer lets Python see the signal)
     signal.signal(signal.SIGINT, lambda *_: window.close())

@@ -261,8 +261,8 @@ class ArmService(QObject):
         self._estopped = True
         try:
             (self._worker.arm if self._worker else self._arm).emergency_stop()
-        except ArmError as exc:
-            log.error("emergency stop: %s", exc)
+        except Exception as exc:  # the e-stop button must never take the window down
+            log.error("emergency stop: the driver failed: %s", exc)
         log.warning("EMERGENCY STOP")
         self.estop_changed.emit(True)
 

@@ -14,8 +14,13 @@ from sorter_gui.cell.testing import job_budget_s, sim_config
 from sorter_gui.config import save_toml
 
 
-def run(*args: str, timeout: float = 90) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+def run(*args: str, home: Path, timeout: float = 90) -> subprocess.CompletedProcess[str]:
+    env = dict(
+        os.environ,
+        QT_QPA_PLATFORM="offscreen",
+        XDG_CONFIG_HOME=str(home / "config"),
+        XDG_STATE_HOME=str(home / "state"),
+    )
     return subprocess.run(
         [sys.executable, "-m", "sorter_gui.app", *args],
         capture_output=True,
@@ -40,6 +45,7 @@ def test_gui_runs_a_job_and_saves_a_screenshot(tmp_path: Path):
         f"{quit_after:.1f}",
         "--screenshot",
         str(shot),
+        home=tmp_path,
         timeout=quit_after + 60,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -47,11 +53,14 @@ def test_gui_runs_a_job_and_saves_a_screenshot(tmp_path: Path):
     assert "job done: table clear" in proc.stderr
     image = QImage(str(shot))
     assert not image.isNull() and image.width() >= 800
+    log = (tmp_path / "state" / "sorter-gui" / "sorter-gui.log").read_text()
+    assert "job done: table clear" in log  # the rotating log file
+    assert (tmp_path / "config" / "sorter_gui" / "sorter-gui.conf").is_file()  # geometry
 
 
 def test_bad_config_is_one_line(tmp_path: Path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[camera]\nfps = 0\n")
-    proc = run("--config", str(bad))
+    proc = run("--config", str(bad), home=tmp_path)
     assert proc.returncode == 2
     assert "camera.fps" in proc.stderr and "Traceback" not in proc.stderr
