@@ -29,7 +29,7 @@ class JobPanel(QWidget):
         )
         self.estop_button.setToolTip("Emergency stop (Esc): stops the arm at once")
         self.progress = QProgressBar()
-        self.progress.setFormat("%v / %m picks")
+        self.progress.setFormat("no job yet")
         self.progress.setRange(0, 1)
         self.progress.setValue(0)
         self.counts = QLabel("found 0 · done 0 · failed 0 · retried 0")
@@ -109,6 +109,7 @@ class JobPanel(QWidget):
         else:
             self._planned_total += len(ordered)
         self._left = len(ordered)
+        self.progress.setFormat("%v / %m picks")
         self.progress.setRange(0, max(1, self._planned_total))
 
     @Slot(object)

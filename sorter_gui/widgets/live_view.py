@@ -79,7 +79,7 @@ class LiveView(QGraphicsView):
             return
         w, h = self._frame_size
         rect = QRectF(0, 0, w, h)
-        pad = self.plan_layer.bin_half_px * 1.3
+        pad = self.plan_layer.bin_half_px * 2.0  # room for the bin labels
         for u, v in self.plan_layer.bins.values():
             rect = rect.united(QRectF(u - pad, v - pad, 2 * pad, 2 * pad))
         self.setSceneRect(rect.adjusted(-w, -h, w, h))
