@@ -160,6 +160,28 @@ def test_frames_come_from_the_image_folder_in_name_order(camera: BaslerCamera) -
     assert stamps == sorted(stamps) and abs(stamps[-1] - time.monotonic()) < 1.0
 
 
+def test_frames_fed_from_simulator_scenes_come_back_through_bayer(tmp_path: Path) -> None:
+    import cv2
+
+    from sorter_gui.sim.synth import synth_sample
+
+    folder = tmp_path / "rendered"
+    folder.mkdir()
+    scenes = [synth_sample(seed, width=640, height=512)[0] for seed in range(2)]
+    for seed, image in enumerate(scenes):
+        cv2.imwrite(str(folder / f"scene_{seed}.png"), image)
+    with BaslerCamera(settings_for(folder), serial="0815-0000") as cam:
+        frames = [cam.grab(timeout_s=2.0) for _ in range(4)]
+    matched = []
+    for frame in frames:
+        errors = [np.abs(frame.image.astype(int) - s.astype(int)).mean() for s in scenes]
+        best = int(np.argmin(errors))
+        # The Bayer round trip (camera side, then our demosaic) costs a few levels on average.
+        assert errors[best] < 6 and errors[1 - best] > 20
+        matched.append(best)
+    assert matched in ([0, 1, 0, 1], [1, 0, 1, 0])
+
+
 @pytest.mark.parametrize("pixel_format", features.BAYER8_FORMATS)
 def test_bayer_is_demosaiced_with_the_swapped_opencv_pattern(
     camera: BaslerCamera, scenes: Path, pixel_format: str
