@@ -11,7 +11,7 @@ import argparse
 import sys
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from sorter_gui.log import setup_logging
@@ -75,6 +75,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
         args.height,
         image_format=args.format,
         workers=args.workers,
+        progress=_progress_printer(args.images),
     )
     elapsed = time.perf_counter() - started
     print(
@@ -82,6 +83,17 @@ def cmd_synth(args: argparse.Namespace) -> int:
         f"in {elapsed:.1f} s ({len(dataset.images) / elapsed:.1f} images/s)"
     )
     return 0
+
+
+def _progress_printer(total: int) -> Callable[[int, int], None]:
+    """Report progress on stderr about every tenth of the way (for long runs)."""
+    step = max(1, total // 10)
+
+    def report(done: int, total: int) -> None:
+        if total >= 20 and (done % step == 0 or done == total):
+            print(f"  {done}/{total} images", file=sys.stderr, flush=True)
+
+    return report
 
 
 def cmd_check(args: argparse.Namespace) -> int:
