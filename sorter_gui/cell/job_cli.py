@@ -115,7 +115,11 @@ def run_job(parts: CellParts, records: JobRecords | None, events: JobEvents) -> 
                 events=events,
                 records=records,
             )
-            return job.run()
+            try:
+                return job.run()
+            except KeyboardInterrupt:
+                arm.emergency_stop()  # Ctrl+C: the arm stops now, not after its motion
+                raise
         finally:
             arm.close()
     finally:
@@ -135,6 +139,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, CameraError, ArmError, OSError, KeyError) as exc:
         print(f"sorter-job: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("sorter-job: interrupted (arm emergency-stopped)", file=sys.stderr)
+        return 130
     if args.json:
         print(json.dumps(summary))
     else:

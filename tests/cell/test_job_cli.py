@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -67,3 +68,21 @@ def test_bad_config_is_one_line(tmp_path: Path):
     assert "arm.speed_mm_s" in proc.stderr and "Traceback" not in proc.stderr
     proc = run("--config", str(tmp_path / "missing.toml"))
     assert proc.returncode == 2 and "not found" in proc.stderr
+
+
+def test_ctrl_c_stops_the_arm_and_exits_130(tmp_path: Path):
+    config = tmp_path / "cell.toml"
+    save_toml(config, sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.5))
+    proc = subprocess.Popen(
+        [*CLI, "--config", str(config)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        for line in proc.stdout:  # progress lines, until the first pick starts
+            if line.startswith("[picking]"):
+                break
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130
+    assert "interrupted (arm emergency-stopped)" in err and "Traceback" not in err
