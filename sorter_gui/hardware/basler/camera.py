@@ -85,10 +85,10 @@ def _close_all_at_exit() -> None:
 
 
 def _check_sigalrm() -> None:
-    # Measured with pypylon 26.10: pylon times its internal waits with SIGALRM timers and
-    # installs its own handler once. A Python SIGALRM handler installed later (signal.alarm,
-    # pytest-timeout's default method) receives those signals instead: a grab then fails with
-    # that handler's exception or never returns.
+    # Seen with pypylon 26.10 (strace): pylon times its internal waits with SIGALRM timers and
+    # its own handler. With a Python SIGALRM handler installed over it (signal.alarm,
+    # pytest-timeout's default method) those signals reached Python instead: a grab failed with
+    # that handler's exception, or never returned.
     handler = signal.getsignal(signal.SIGALRM)
     if callable(handler):
         log.warning(
