@@ -26,7 +26,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--start-job", action="store_true", help="start a sorting job at once")
     p.add_argument(
-        "--quit-after", type=float, default=None, metavar="S", help="close the window after S s"
+        "--quit-after",
+        type=float,
+        default=None,
+        metavar="S",
+        help="close the window after S s (with --start-job: or when the job ends)",
     )
     p.add_argument(
         "--screenshot", type=Path, default=None, help="with --quit-after: save the window here"
@@ -87,13 +91,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         QTimer.singleShot(1500, window.job_panel.start_button.click)
     if args.quit_after is not None:
 
+        finished = []
+
         def finish() -> None:
+            if finished:
+                return
+            finished.append(True)
             if args.screenshot is not None:
                 window.grab().save(str(args.screenshot))
                 log.info("screenshot saved to %s", args.screenshot)
             window.close()
 
         QTimer.singleShot(int(args.quit_after * 1000), finish)
+        if args.start_job:  # or as soon as that job ends
+            services.job.finished.connect(lambda _summary: QTimer.singleShot(300, finish))
     code = int(app.exec())
     keepalive.stop()
     return code
