@@ -74,6 +74,7 @@ class CameraService(QObject):
     preview_ready = Signal(object)  # Preview, queued to the receiver's thread
     error = Signal(str)
     running_changed = Signal(bool)
+    _start_signal = Signal()
 
     def __init__(self, camera: Camera, preview_width: int = 1280, parent: QObject | None = None):
         super().__init__(parent)
@@ -115,8 +116,6 @@ class CameraService(QObject):
         self._start_signal.emit()
         self._start_signal.disconnect(worker.run)
         self.running_changed.emit(True)
-
-    _start_signal = Signal()
 
     def stop(self, timeout_s: float = 5.0) -> None:
         if self._thread is None:

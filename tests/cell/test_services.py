@@ -169,3 +169,18 @@ def test_planner_service_streams_both_methods_and_cancels(qtbot):
         assert finished["ga"].cancelled
     finally:
         planner.stop()
+
+
+def test_camera_errors_are_reported_and_stop_still_works(qtbot, tmp_path):
+    from sorter_gui.hardware.folder_camera import FolderCamera
+
+    service = CameraService(FolderCamera(tmp_path))  # an empty folder: the real backend refuses
+    errors = []
+    service.error.connect(errors.append)
+    service.start()
+    try:
+        qtbot.waitUntil(lambda: len(errors) >= 2, timeout=10_000)  # retried, with back-off
+        assert "no images" in errors[0]
+    finally:
+        service.stop()
+    assert not service.running
