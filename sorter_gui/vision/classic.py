@@ -15,9 +15,9 @@
    angles give two orientation peaks, and each peak's pixels seed one piece.
 4. Contours → minimum-area rectangle: its long side gives the continuous angle and so the
    direction class; the axis-aligned extent of the contour is the box.
-5. Category by simple features: the hue of the body pixels that stand out most from the
-   background (an inductor is green or blue) and the width across the long axis (a drum coil
-   is about twice as wide as a Zener diode's glass or black body).
+5. Category by simple features: the hue of the bright, saturated body pixels that stand out
+   most from the background (an inductor is green or blue) and the width across the long axis
+   (a drum coil is about twice as wide as a Zener diode's glass or black body).
 
 Known weaknesses, which DiffDDet does not share: parts lying side by side at the same angle
 stay one region; a soft shadow on light paper widens the box; an orange body on orange wood loses
@@ -60,12 +60,15 @@ class ClassicParams:
     split_erosion_px: float = 12.0  # most erosion (1280-wide px) tried to separate bodies
     split_min_core_px: float = 60.0  # smallest core area (1280-wide px²) that counts as a part
     split_min_length_px: float = 36.0  # every piece of a split must be at least this long
+    split_min_width_px: float = 8.0  # ... and this wide (a lead alone is narrower)
     split_on_distance: bool = True  # watershed on the distance transform (else on colour)
     split_by_orientation: bool = True  # split crossing parts by outline orientation
     split_max_fill: float = 0.6  # only regions that fill their rectangle less than this
     orientation_sigma_px: float = 8.0  # structure-tensor window (1280-wide px)
+    orientation_min_length_px: float = 48.0  # longer than a drum coil's flange is wide
     orientation_second_peak: float = 0.3  # the second direction's weight relative to the first
     saturation_min: int = 70
+    value_min: int = 80  # and at least this bright (HSV value)
     colour_min_strength: float = 2.5  # only pixels this far from the background give colour
 
 
@@ -235,11 +238,18 @@ class ClassicDetector(Detector):
         for label in (2, 3):
             piece = ((markers == label) & (region > 0)).astype(np.uint8) * 255
             found, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            sized = [c for c in found if max(cv2.minAreaRect(c)[1]) >= p.split_min_length_px * px]
+            sized = [c for c in found if self._part_sized(c, px, p.orientation_min_length_px)]
             if not sized:
                 return []
             pieces.extend(sized)
         return pieces
+
+    def _part_sized(self, piece: np.ndarray, px: float, min_length: float | None = None) -> bool:
+        """Could this piece of a split region be a whole part (not a lead)?"""
+        p = self.params
+        (_, _), (rw, rh), _ = cv2.minAreaRect(piece)
+        length = p.split_min_length_px if min_length is None else min_length
+        return max(rw, rh) >= length * px and min(rw, rh) >= p.split_min_width_px * px
 
     def _watershed(
         self, crop: np.ndarray, region: np.ndarray, labels: np.ndarray, cores: list[int], px: float
@@ -260,7 +270,7 @@ class ClassicDetector(Detector):
             if not found:
                 return []
             best = max(found, key=cv2.contourArea)
-            if max(cv2.minAreaRect(best)[1]) < self.params.split_min_length_px * px:
+            if not self._part_sized(best, px):
                 return []
             pieces.append(best)
         return pieces
@@ -317,7 +327,8 @@ class ClassicDetector(Detector):
         """(category, confidence 0..1) from the width (1280-wide pixels) and body hue."""
         p = self.params
         pix = hsv[region > 0]
-        sat = pix[pix[:, 1] >= p.saturation_min]
+        # dark pixels have no reliable hue (a black body's rim blended with a green mat)
+        sat = pix[(pix[:, 1] >= p.saturation_min) & (pix[:, 2] >= p.value_min)]
         green_blue = (
             float(np.mean((sat[:, 0] >= 35) & (sat[:, 0] <= 130))) if len(sat) >= 4 else 0.0
         )  # OpenCV hue 0..179

@@ -116,3 +116,26 @@ def test_crossing_parts_are_split_by_orientation(first: float, second: float) ->
     )
     # where the two cross, the pixels go to one of them, so the boxes are only roughly right
     assert box_iou(np.array(truth), boxes).max(axis=1).min() >= 0.4
+
+
+def test_simulated_cell_frames_are_read_right() -> None:
+    """What the GUI demo relies on: every part of a simulated table found once, classified
+    and oriented (the cell's scenes keep parts a few millimetres apart)."""
+    sim_world = pytest.importorskip("sorter_gui.sim.world")
+    sim_camera = pytest.importorskip("sorter_gui.sim.camera")
+    detector = ClassicDetector()
+    parts = right = spurious = 0
+    for seed in range(6):
+        camera = sim_camera.SimCamera(sim_world.SimWorld(sim_world.make_scene(seed, 10)))
+        truth = camera.annotations()
+        detections = detector.detect(camera.render())
+        found = match(np.array([t.bbox_xywh for t in truth]), detections)
+        for part, j in zip(truth, found, strict=True):
+            parts += 1
+            if j is not None:
+                d = detections[j]
+                right += d.category == part.category and d.direction == part.direction
+        spurious += len(detections) - len({j for j in found if j is not None})
+    assert parts == 60
+    assert right >= 57
+    assert spurious <= 2
