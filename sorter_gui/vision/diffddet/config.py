@@ -83,6 +83,9 @@ class TrainConfig(StrictModel):
     lr_drop_at: tuple[float, ...] = Field((0.75, 0.92), description="fractions of iterations")
     grad_clip: float = Field(1.0, gt=0)
     checkpoint_every: int = Field(250, ge=1)
+    snapshot_every: int | None = Field(
+        None, ge=1, description="also keep the weights every N iterations (iter_NNNNNN.pt)"
+    )
     val_every: int = Field(1000, ge=1)
     val_images: int = Field(100, ge=1, description="at most this many val images per check")
     log_every: int = Field(10, ge=1)

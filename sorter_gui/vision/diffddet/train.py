@@ -248,6 +248,10 @@ def train(
         should_stop = _agree(stop.stop or out_of_time, world, device)
         if it % tcfg.checkpoint_every == 0 or it == tcfg.iterations or should_stop:
             checkpoint(it)
+        if is_main and tcfg.snapshot_every and it % tcfg.snapshot_every == 0:
+            save_checkpoint(
+                out / f"iter_{it:06d}.pt", model, {"iterations": it, "description": out.name}
+            )
         if should_stop:
             log.info("stopping at iteration %d (signal or max_hours); resume with --resume", it)
             break
@@ -259,6 +263,7 @@ def train(
         "best": best,
         "elapsed_s": elapsed_before + time.time() - t_start,
         "finished": it >= tcfg.iterations,
+        "world_size": world,
     }
 
 

@@ -1,0 +1,172 @@
+"""The paper's Table II and beyond: DiffDDet against its ablations and the classical detector.
+
+On the fixed, seeded 200-image synthetic test set (``sorter_gui.vision.testset``, never trained
+on) at 640x512, for each detector: mAP50 on category x direction (the paper's metric), mAP50
+and mAP50:95 on category, direction accuracy, and CPU latency per 640x512 frame (wall time of
+``detect``, reading the image not timed) at 1 and 4 DDIM steps. Prints markdown tables.
+
+    .venv/bin/python benchmarks/detector.py [--model resources/models/diffddet.pt]
+        [--ablation "plain focal=runs/abl_focal/best.pt" ...] [--images 200]
+        [--latency-frames 50] [--threads 2] [--json OUT]
+
+Detections for mAP use a low score threshold (0.05) so that the whole precision-recall curve
+counts; the product runs at 0.5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from sorter_gui.fileio import atomic_write_json
+from sorter_gui.vision.classic import ClassicDetector
+from sorter_gui.vision.dataset import CocoDataset
+from sorter_gui.vision.detection import Detector
+from sorter_gui.vision.diffddet import CheckpointError, load_detector
+from sorter_gui.vision.diffddet.validate import EVAL_SCORE_THRESHOLD, subset
+from sorter_gui.vision.evaluate import detect_dataset, evaluate
+from sorter_gui.vision.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set, testset_dir
+
+WIDTH, HEIGHT = 640, 512
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "resources" / "models" / "diffddet.pt"
+TARGETS = {"cat_dir_map50": 0.955, "direction_accuracy": 0.97, "latency_1_ms": 400.0}
+
+
+def pct(value: float | None) -> str:
+    return "n/a" if value is None else f"{100.0 * value:.2f}"
+
+
+def score(detector: Detector, dataset: CocoDataset) -> tuple[dict[str, Any], list[float]]:
+    found, seconds = detect_dataset(detector, dataset)
+    return evaluate(dataset, found), seconds
+
+
+def latency_ms(detector: Detector, dataset: CocoDataset, frames: int) -> float:
+    _, seconds = detect_dataset(detector, subset(dataset, frames))
+    return 1000.0 * statistics.median(seconds)
+
+
+def row(name: str, metrics: dict[str, Any], lat1: float | None, lat4: float | None) -> dict:
+    return {
+        "model": name,
+        "cat_dir_map50": metrics["category_direction"]["map50"],
+        "cat_dir_map50_95": metrics["category_direction"]["map50_95"],
+        "cat_map50": metrics["category"]["map50"],
+        "cat_map50_95": metrics["category"]["map50_95"],
+        "direction_accuracy": metrics["direction_accuracy"],
+        "latency_1_ms": lat1,
+        "latency_4_ms": lat4,
+        "per_class": metrics["per_class"],
+    }
+
+
+def ms(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.0f}"
+
+
+def markdown(rows: list[dict], images: int, threads: int) -> str:
+    lines = [
+        f"Fixed synthetic test set: {images} images, seed {TEST_SET_SEED}, {WIDTH}x{HEIGHT}; "
+        f"CPU: {platform.processor() or platform.machine()}, torch threads {threads}.",
+        "",
+        "| model | mAP50 cat x dir | mAP50:95 cat x dir | mAP50 cat | mAP50:95 cat "
+        "| direction acc. | ms/frame 1 step | ms/frame 4 steps |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['model']} | {pct(r['cat_dir_map50'])} | {pct(r['cat_dir_map50_95'])} "
+            f"| {pct(r['cat_map50'])} | {pct(r['cat_map50_95'])} "
+            f"| {pct(r['direction_accuracy'])} | {ms(r['latency_1_ms'])} "
+            f"| {ms(r['latency_4_ms'])} |"
+        )
+    lines += ["", "AP50 per category (cat) for each model:", ""]
+    lines.append("| model | stabilivolt | drcode | inductance |")
+    lines.append("|---|---:|---:|---:|")
+    for r in rows:
+        pc = r["per_class"]
+        lines.append(
+            f"| {r['model']} | "
+            + " | ".join(pct(pc[c]["ap50"]) for c in ("stabilivolt", "drcode", "inductance"))
+            + " |"
+        )
+    if rows:
+        main = rows[0]
+        lines += ["", "Targets for the shipped model:", ""]
+        lines.append(
+            f"- mAP50 cat x dir >= 95.5: {pct(main['cat_dir_map50'])} "
+            f"({'met' if (main['cat_dir_map50'] or 0) >= TARGETS['cat_dir_map50'] else 'not met'})"
+        )
+        lines.append(
+            f"- direction accuracy >= 97: {pct(main['direction_accuracy'])} ("
+            + ("met" if (main["direction_accuracy"] or 0) >= 0.97 else "not met")
+            + ")"
+        )
+        lat = main["latency_1_ms"]
+        lines.append(
+            f"- <= 400 ms/frame at 1 step: {ms(lat)} ("
+            + ("met" if lat is not None and lat <= 400 else "not met")
+            + ")"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="the shipped DiffDDet")
+    ap.add_argument(
+        "--ablation", action="append", default=[], metavar="NAME=PATH",
+        help="another checkpoint to score (repeatable), e.g. 'plain focal=runs/x/best.pt'",
+    )  # fmt: skip
+    ap.add_argument("--images", type=int, default=TEST_SET_IMAGES)
+    ap.add_argument("--latency-frames", type=int, default=50)
+    ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    ap.add_argument("--cache", type=Path, default=None, help="test-set cache folder")
+    ap.add_argument("--no-classic", action="store_true")
+    ap.add_argument("--json", type=Path, help="also write the figures as JSON")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    out_dir = testset_dir(args.images, TEST_SET_SEED, WIDTH, HEIGHT, args.cache)
+    dataset = make_test_set(out_dir, images=args.images, width=WIDTH, height=HEIGHT)
+    models: list[tuple[str, Path]] = [("DiffDDet (SFCL)", args.model)]
+    for item in args.ablation:
+        name, sep, path = item.partition("=")
+        if not sep:
+            print(
+                f"benchmarks/detector.py: --ablation {item!r}: expected NAME=PATH", file=sys.stderr
+            )
+            return 2
+        models.append((name, Path(path)))
+    rows = []
+    for name, path in models:
+        try:
+            det1 = load_detector(path, steps=1, score_threshold=EVAL_SCORE_THRESHOLD)
+            det4 = load_detector(path, steps=4, score_threshold=EVAL_SCORE_THRESHOLD)
+        except CheckpointError as exc:
+            print(f"benchmarks/detector.py: {exc}", file=sys.stderr)
+            return 2
+        metrics, seconds = score(det1, dataset)
+        lat1 = 1000.0 * statistics.median(seconds)
+        lat4 = latency_ms(det4, dataset, args.latency_frames)
+        rows.append(row(name, metrics, lat1, lat4))
+        print(f"scored {name} ({path})", file=sys.stderr, flush=True)
+    if not args.no_classic:
+        metrics, seconds = score(ClassicDetector(), dataset)
+        rows.append(row("classical (vision.classic)", metrics, 1000 * statistics.median(seconds),
+                        None))  # fmt: skip
+    print(markdown(rows, len(dataset), args.threads))
+    if args.json:
+        atomic_write_json(args.json, {"images": len(dataset), "rows": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OMP_NUM_THREADS", "2")
+    sys.exit(main())
