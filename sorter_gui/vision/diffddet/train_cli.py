@@ -19,7 +19,7 @@ import torch.distributed as dist
 
 from sorter_gui.config import ConfigError
 from sorter_gui.vision.dataset import CocoDataset, DatasetError
-from sorter_gui.vision.diffddet.checkpoint import CheckpointError
+from sorter_gui.vision.diffddet.checkpoint import CheckpointError, read_checkpoint
 from sorter_gui.vision.diffddet.config import load_run_config
 from sorter_gui.vision.diffddet.train import (
     Progress,
@@ -59,7 +59,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if rank == 0 and not args.no_progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=cfg.train.iterations, desc="sorter-train", unit="it")
+            start = 0
+            if args.resume and (args.out / "last.pt").is_file():
+                start = int(read_checkpoint(args.out / "last.pt").get("iteration", 0))
+            bar = tqdm(total=cfg.train.iterations, initial=start, desc="sorter-train", unit="it")
 
         def on_progress(p: Progress) -> None:
             if bar is None:
