@@ -28,10 +28,10 @@ import torch
 from sorter_gui.fileio import atomic_write_json
 from sorter_gui.vision.classic import ClassicDetector
 from sorter_gui.vision.dataset import CocoDataset
-from sorter_gui.vision.detection import Detector
+from sorter_gui.vision.detection import Detection, Detector
 from sorter_gui.vision.diffddet import CheckpointError, load_detector
 from sorter_gui.vision.diffddet.validate import EVAL_SCORE_THRESHOLD, subset
-from sorter_gui.vision.evaluate import detect_dataset, evaluate
+from sorter_gui.vision.evaluate import detect_dataset, evaluate, evaluate_report
 from sorter_gui.vision.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set, testset_dir
 
 WIDTH, HEIGHT = 640, 512
@@ -43,9 +43,30 @@ def pct(value: float | None) -> str:
     return "n/a" if value is None else f"{100.0 * value:.2f}"
 
 
-def score(detector: Detector, dataset: CocoDataset) -> tuple[dict[str, Any], list[float]]:
+def score(
+    detector: Detector, dataset: CocoDataset
+) -> tuple[dict[str, Any], list[float], dict[int, list[Detection]]]:
     found, seconds = detect_dataset(detector, dataset)
-    return evaluate(dataset, found), seconds
+    return evaluate(dataset, found), seconds, found
+
+
+def operating_points(
+    dataset: CocoDataset, found: dict[int, list[Detection]], thresholds: tuple[float, ...]
+) -> list[dict[str, float]]:
+    """Precision/recall (IoU >= 0.5, right category) and direction accuracy at score cut-offs."""
+    points = []
+    for t in thresholds:
+        kept = {k: [d for d in v if d.score >= t] for k, v in found.items()}
+        rep = evaluate_report(dataset, kept)
+        points.append(
+            {
+                "threshold": t,
+                "precision": rep.matched / rep.predictions if rep.predictions else 0.0,
+                "recall": rep.matched / rep.ground_truth if rep.ground_truth else 0.0,
+                "direction_accuracy": rep.direction_correct / rep.matched if rep.matched else 0.0,
+            }
+        )
+    return points
 
 
 def latency_ms(detector: Detector, dataset: CocoDataset, frames: int) -> float:
@@ -97,6 +118,17 @@ def markdown(rows: list[dict], images: int, threads: int) -> str:
             + " | ".join(pct(pc[c]["ap50"]) for c in ("stabilivolt", "drcode", "inductance"))
             + " |"
         )
+    with_points = [r for r in rows if r.get("operating_points")]
+    if with_points:
+        lines += ["", "Operating points (IoU >= 0.5, right category):", ""]
+        lines.append("| model | score >= | precision | recall | direction acc. |")
+        lines.append("|---|---:|---:|---:|---:|")
+        for r in with_points:
+            for p in r["operating_points"]:
+                lines.append(
+                    f"| {r['model']} | {p['threshold']:.1f} | {pct(p['precision'])} "
+                    f"| {pct(p['recall'])} | {pct(p['direction_accuracy'])} |"
+                )
     if rows:
         main = rows[0]
         lines += ["", "Targets for the shipped model:", ""]
@@ -130,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     ap.add_argument("--cache", type=Path, default=None, help="test-set cache folder")
     ap.add_argument("--no-classic", action="store_true")
+    ap.add_argument("--four-step-map", action="store_true", help="also score 4-step inference")
     ap.add_argument("--json", type=Path, help="also write the figures as JSON")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -152,13 +185,17 @@ def main(argv: list[str] | None = None) -> int:
         except CheckpointError as exc:
             print(f"benchmarks/detector.py: {exc}", file=sys.stderr)
             return 2
-        metrics, seconds = score(det1, dataset)
+        metrics, seconds, found = score(det1, dataset)
         lat1 = 1000.0 * statistics.median(seconds)
         lat4 = latency_ms(det4, dataset, args.latency_frames)
         rows.append(row(name, metrics, lat1, lat4))
+        rows[-1]["operating_points"] = operating_points(dataset, found, (0.3, 0.5))
+        if args.four_step_map:
+            m4, _, _ = score(det4, dataset)
+            rows.append(row(f"{name}, 4 steps", m4, None, lat4))
         print(f"scored {name} ({path})", file=sys.stderr, flush=True)
     if not args.no_classic:
-        metrics, seconds = score(ClassicDetector(), dataset)
+        metrics, seconds, _ = score(ClassicDetector(), dataset)
         rows.append(row("classical (vision.classic)", metrics, 1000 * statistics.median(seconds),
                         None))  # fmt: skip
     print(markdown(rows, len(dataset), args.threads))

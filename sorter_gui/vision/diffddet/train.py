@@ -8,6 +8,7 @@ score), ``losses.jsonl``, ``val.jsonl``, ``loss_plot.png`` (the paper's Fig. 5 c
 
 from __future__ import annotations
 
+import io
 import json
 import logging
 import math
@@ -25,7 +26,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
 from sorter_gui.config import save_toml
-from sorter_gui.fileio import atomic_write_text
+from sorter_gui.fileio import atomic_write_bytes, atomic_write_text
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.diffddet.checkpoint import (
     CheckpointError,
@@ -317,13 +318,9 @@ def write_loss_plot(loss_log: Path, png: Path) -> None:
     for ax in axes[1]:
         ax.set_xlabel("iteration")
     fig.tight_layout()
-    import io
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    from sorter_gui.fileio import atomic_write_bytes
-
     atomic_write_bytes(png, buf.getvalue())
 
 
