@@ -6,7 +6,8 @@ The real window (offscreen) on the real simulated cell: 2448x2050 camera frames 
 detection on, a whole sorting job started from the Start button. Measured:
 
 - frames shown per second by the live view, against frames delivered by the camera;
-- event-loop lag: the gaps between firings of a repeating zero-timer (p50 / p99 / max);
+- event-loop lag: how late a zero-timer posted every 2 ms runs (p50 / p99 / max, uniform
+  in time);
 - job wall time against the arm's own motion time (the durations the simulated arm's motion
   model prescribes for every move, dwell and gripper action): the difference is software
   overhead (capture, detection, planning, verification, hand-overs between threads).
@@ -23,7 +24,7 @@ from pathlib import Path
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import QEventLoop, Qt, QTimer
 from PySide6.QtWidgets import QApplication
 
 from sorter_gui.cell.backends import build_cell
@@ -32,6 +33,8 @@ from sorter_gui.cell.testing import job_budget_s, sim_config
 from sorter_gui.hardware.arm import GripperState, MoveMode, Pose
 from sorter_gui.sim import SimArm
 from sorter_gui.widgets.main_window import MainWindow
+
+SLOT_S = 0.002
 
 
 class TimedSimArm(SimArm):
@@ -65,7 +68,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fps", type=float, default=17.0)
     p.add_argument("--width", type=int, default=2448)
     p.add_argument("--height", type=int, default=2050)
+    p.add_argument(
+        "--switch-interval",
+        type=float,
+        default=None,
+        help="set the interpreter's thread switch interval (s; Python's default 0.005)",
+    )
     args = p.parse_args(argv)
+    if args.switch_interval is not None:
+        sys.setswitchinterval(args.switch_interval)
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     tmp = Path(tempfile.mkdtemp(prefix="gui-bench-"))
@@ -98,29 +109,45 @@ def main(argv: list[str] | None = None) -> int:
     window.show()
     services.start()
 
-    gaps: list[float] = []
-    last = [time.perf_counter()]
+    # Lag probe: every SLOT_S a zero-timer is posted; its lag is how long after the slot it
+    # ran. When the loop was blocked, every slot that passed meanwhile counts with the wait an
+    # event posted then would have had, so the samples are uniform in time. (A zero-timer left
+    # repeating back to back would keep the GUI thread busy itself: ~250,000 firings a second
+    # here, starving the other threads of the interpreter lock.)
+    lags: list[float] = []
     measuring = [False]
+    due = [time.perf_counter()]
 
-    def tick() -> None:
+    def probe_fired(posted: float) -> None:
         now = time.perf_counter()
         if measuring[0]:
-            gaps.append(now - last[0])
-        last[0] = now
+            slot = posted
+            while slot <= now:
+                lags.append(now - slot)
+                slot += SLOT_S
+        due[0] = max(due[0], now)
+
+    def post_probe() -> None:
+        slot = due[0]
+        due[0] = slot + SLOT_S
+        QTimer.singleShot(0, lambda: probe_fired(slot))
 
     probe = QTimer()
-    probe.setInterval(0)
-    probe.timeout.connect(tick)
+    probe.setTimerType(Qt.TimerType.PreciseTimer)
+    probe.setInterval(round(SLOT_S * 1000))
+    probe.timeout.connect(post_probe)
     probe.start()
 
     def spin_until(condition, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            app.processEvents()
-            time.sleep(0.001)  # the benchmark's own loop, outside the measured timer gaps
-        return True
+        """Run Qt's own event loop (so the zero-timer measures it) until ``condition()``."""
+        loop = QEventLoop()
+        check = QTimer()
+        check.timeout.connect(lambda: condition() and loop.quit())
+        check.start(20)
+        QTimer.singleShot(int(timeout_s * 1000), loop.quit)
+        loop.exec()
+        check.stop()
+        return bool(condition())
 
     try:
         if not spin_until(lambda: window.view.frames_shown > 5, 30):
@@ -134,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         grabbed0 = _grabbed(services)
         t0 = time.monotonic()
         measuring[0] = True
-        last[0] = time.perf_counter()
+        due[0] = time.perf_counter()
         window.job_panel.start_button.click()
         budget = job_budget_s(parts.arm, config, args.parts, slack_s=60)
         if not spin_until(lambda: bool(done), budget):
@@ -156,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
 
     own = parts.arm.own_seconds
     overhead = wall - own
-    lag_ms = [1000 * g for g in gaps]
+    lag_ms = [1000 * g for g in lags]
     rows = [
         ("camera frames", f"{args.width}x{args.height} at {args.fps:g} fps", ""),
         ("frames produced by the camera clock / s", f"{grabbed / wall:.1f}", ""),
@@ -168,8 +195,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{1000 * percentile(render_s, 50):.0f} / {1000 * percentile(render_s, 90):.0f}",
             "",
         ),
-        ("event-loop lag p50 (ms)", f"{percentile(lag_ms, 50):.2f}", ""),
-        ("event-loop lag p99 (ms)", f"{percentile(lag_ms, 99):.1f}", "<= 50"),
+        (
+            f"event-loop lag p50 / p99 (ms; zero-timer every {1000 * SLOT_S:g} ms)",
+            f"{percentile(lag_ms, 50):.1f} / {percentile(lag_ms, 99):.1f}",
+            "p99 <= 50",
+        ),
         ("event-loop lag max (ms)", f"{max(lag_ms):.1f}", ""),
         (
             "job",
@@ -185,7 +215,8 @@ def main(argv: list[str] | None = None) -> int:
     rows.append(("phases (s)", ", ".join(f"{k} {v:.2f}" for k, v in phases.items()), ""))
     print(
         f"GUI during a simulated job ({args.parts} parts, arm time scale {args.time_scale:g},"
-        f" {os.cpu_count()} CPUs)\n"
+        f" {os.cpu_count()} CPUs, thread switch interval {sys.getswitchinterval() * 1000:g} ms,"
+        f" load average {os.getloadavg()[0]:.1f})\n"
     )
     print("| measure | value | target |")
     print("|---|---|---|")

@@ -90,7 +90,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.start_job:
         QTimer.singleShot(1500, window.job_panel.start_button.click)
     if args.quit_after is not None:
-
         finished = []
 
         def finish() -> None:

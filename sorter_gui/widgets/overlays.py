@@ -26,13 +26,32 @@ def _pen(color: QColor, width: float = 2.0, style: Qt.PenStyle = Qt.PenStyle.Sol
 
 
 class _Layer(QGraphicsItem):
+    """One overlay drawn by one ``paint``. Rendered once into a device-resolution cache and
+    reused while new frames are drawn beneath it: it is only repainted when its content or the
+    zoom changes (a full repaint per frame cost up to ~80 ms on a loaded 2-core machine)."""
+
     def __init__(self) -> None:
         super().__init__()
+        self._frame = QRectF(0, 0, 1, 1)
         self._rect = QRectF(0, 0, 1, 1)
+        self.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
+
+    def _extra_points(self) -> list[tuple[float, float]]:
+        return []
+
+    def _update_bounds(self) -> None:
+        rect = QRectF(self._frame)
+        margin = 0.08 * max(self._frame.width(), self._frame.height())  # labels, markers
+        for u, v in self._extra_points():
+            rect = rect.united(QRectF(u - margin, v - margin, 2 * margin, 2 * margin))
+        rect = rect.adjusted(-margin, -margin, margin, margin)
+        if rect != self._rect:
+            self.prepareGeometryChange()
+            self._rect = rect
 
     def set_frame_size(self, width: int, height: int) -> None:
-        self.prepareGeometryChange()
-        self._rect = QRectF(-width, -height, 3 * width, 3 * height)  # bins may lie outside
+        self._frame = QRectF(0, 0, width, height)
+        self._update_bounds()
 
     def boundingRect(self) -> QRectF:
         return self._rect
@@ -117,14 +136,25 @@ class PlanLayer(_Layer):
         self.bin_half_px = 40.0
         self.setZValue(20)
 
+    def _extra_points(self) -> list[tuple[float, float]]:
+        h = self.bin_half_px
+        points = [
+            (u + du, v + dv) for u, v in self.bins.values() for du in (-h, h) for dv in (-h, h)
+        ]
+        if self.start_pixel is not None:
+            points.append(self.start_pixel)
+        return points
+
     def set_bins(self, bins: dict[str, tuple[float, float]], half_size_px: float) -> None:
         self.bins = dict(bins)
         self.bin_half_px = half_size_px
+        self._update_bounds()
         self.update()
 
     def set_plan(self, start: tuple[float, float] | None, picks: Sequence[PlannedPick]) -> None:
         self.start_pixel = start
         self.picks = list(picks)
+        self._update_bounds()
         self.update()
 
     def set_status(self, part: str, status: str) -> None:
