@@ -117,3 +117,19 @@ def test_bad_arguments(saved) -> None:
         load_detector(saved[0], steps=0)
     with pytest.raises(ValueError, match="torch device"):
         load_detector(saved[0], device="toaster")
+
+
+def test_export_keeps_weights_and_sets_inference_proposals(tmp_path: Path, saved) -> None:
+    from sorter_gui.vision.diffddet.export import main as export_main
+
+    path, model = saved
+    dst = tmp_path / "shipped.pt"
+    assert export_main([str(path), str(dst), "--proposals", "30", "--description", "x"]) == 0
+    detector = load_detector(dst, score_threshold=0.0)
+    assert detector.model.cfg.num_proposals == 30
+    assert read_checkpoint(dst)["meta"]["trained_proposals"] == model.cfg.num_proposals
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, detector.model.state_dict()[k]), k
+    frame = np.zeros((64, 96, 3), np.uint8)
+    assert len(detector.detect(frame)) <= 30
+    assert export_main([str(tmp_path / "missing.pt"), str(dst)]) == 2
