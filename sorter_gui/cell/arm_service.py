@@ -83,6 +83,7 @@ class ArmWorker(QObject):
                 self.arm = self._factory(port)
             self.arm.connect()
         except ArmError as exc:
+            log.error("arm connect: %s", exc)
             self.error.emit(f"arm connect: {exc}")
             self.connected_changed.emit(False)
             return
@@ -123,6 +124,7 @@ class ArmWorker(QObject):
             self.pose_changed.emit(self.arm.pose())
             alarms = tuple(self.arm.alarms())
         except ArmError as exc:
+            log.error("arm status: %s", exc)
             self.error.emit(f"arm status: {exc}")
             return
         if alarms != self._last_alarms:

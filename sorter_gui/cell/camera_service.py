@@ -48,7 +48,7 @@ class GrabWorker(QObject):
                     if thread.isInterruptionRequested():
                         break
                     log.error("camera: %s (retrying in %.1f s)", exc, backoff)
-                    self.error.emit(str(exc))
+                    self.error.emit(f"camera: {exc}")
                     self._camera.close()
                     self._sleep_interruptible(thread, backoff)
                     backoff = min(backoff * 2, 5.0)

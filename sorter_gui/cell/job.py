@@ -20,8 +20,8 @@ import numpy as np
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.records import JobRecords, PickRecord
 from sorter_gui.cell.tasks import PickTask, Point3, remaining_near, tasks_from_detections
-from sorter_gui.hardware.arm import ArmLimitError, ArmStopped, PickParams, Pose
-from sorter_gui.hardware.camera import Frame
+from sorter_gui.hardware.arm import ArmError, ArmLimitError, ArmStopped, PickParams, Pose
+from sorter_gui.hardware.camera import CameraError, Frame
 from sorter_gui.planning import GenerationStats, PlanItem, PlanProblem, PlanResult
 from sorter_gui.planning.problem import order_length
 from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS, Detection
@@ -237,7 +237,10 @@ class SortJob:
             else:
                 reason = "stopped by operator"
             self._set_state(JobState.STOPPED, reason)
-        except Exception as exc:  # a fault: the job ends, the operator sees why
+        except (ArmError, CameraError, TimeoutError, KeyError) as exc:  # the cell said why
+            log.error("job faulted: %s", exc)
+            self._set_state(JobState.FAULTED, f"{type(exc).__name__}: {exc}")
+        except Exception as exc:  # a bug or a library failure: keep the traceback in the log
             log.exception("job faulted")
             self._set_state(JobState.FAULTED, f"{type(exc).__name__}: {exc}")
         self.summary = self._summary(found, remaining, path, rounds, time.monotonic() - t_start)

@@ -158,8 +158,11 @@ class JobService(QObject):
         if self.arm.estopped:
             log.error("cannot start: the emergency stop is active (reset it first)")
             return False
-        if not self.camera.running:
-            log.error("cannot start: the camera is not running")
+        if not self.camera.running or self.camera.latest.latest() is None:
+            log.error("cannot start: no frames from the camera yet")
+            return False
+        if not self.arm.connected:
+            log.error("cannot start: the arm is not connected")
             return False
         self.start_thread()
         self.job = SortJob(

@@ -118,7 +118,8 @@ class MainWindow(QMainWindow):
     def _wire(self) -> None:
         s = self.services
         s.camera.preview_ready.connect(self.view.set_preview)
-        s.camera.error.connect(self.on_camera_error)
+        s.camera.error.connect(self.on_device_error)
+        s.arm.error.connect(self.on_device_error)
         s.detector.result_ready.connect(self.on_live_detections)
         s.log_bridge.record.connect(self.log_panel.append_record)
         s.job.detected.connect(self.on_job_detected)
@@ -154,8 +155,9 @@ class MainWindow(QMainWindow):
     # --- live ---------------------------------------------------------------------------
 
     @Slot(str)
-    def on_camera_error(self, message: str) -> None:
-        self.statusBar().showMessage(f"camera: {message}", 5000)
+    def on_device_error(self, message: str) -> None:
+        """Camera and arm errors (already in the log) flash in the status bar too."""
+        self.statusBar().showMessage(message, 8000)
 
     def _set_live(self, on: bool) -> None:
         self.live_detections = on

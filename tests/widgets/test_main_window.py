@@ -213,3 +213,18 @@ def test_arm_pose_is_live_during_a_pick(qtbot, window, services, cell_config):
     during = {pose for kind, pose in events[first:done] if kind == "pose"}
     # one pick-and-place is one call in the arm thread; the poses still came while it ran
     assert len(during) >= 5
+
+
+def test_start_is_refused_without_the_arm(qtbot, window, services, cell_config, caplog):
+    qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
+    qtbot.waitUntil(lambda: services.arm.connected, timeout=5000)
+    window.tabs.setCurrentWidget(window.arm_panel)
+    with qtbot.waitSignal(services.arm.connected_changed, timeout=5000):
+        qtbot.mouseClick(window.arm_panel.disconnect_button, Qt.MouseButton.LeftButton)
+    qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
+    assert not services.job.running
+    assert "cannot start: the arm is not connected" in caplog.text
+    assert window.log_panel.toPlainText().count("the arm is not connected") == 1
+    with qtbot.waitSignal(services.arm.connected_changed, timeout=5000):
+        qtbot.mouseClick(window.arm_panel.connect_button, Qt.MouseButton.LeftButton)
+    assert services.arm.connected
