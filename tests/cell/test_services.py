@@ -3,6 +3,10 @@ the e-stop lane and cooperative cancellation."""
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("PYLON_CAMEMU", "1")  # pypylon's emulated camera, before pylon starts
+
 import threading
 import time
 
@@ -184,3 +188,20 @@ def test_camera_errors_are_reported_and_stop_still_works(qtbot, tmp_path):
     finally:
         service.stop()
     assert not service.running
+
+
+def test_camera_service_with_the_basler_backend_on_pylon_emulation(qtbot):
+    from sorter_gui.config import CameraConfig
+    from sorter_gui.hardware.camera_factory import make_camera
+
+    camera = make_camera(CameraConfig(backend="basler", fps=17.0))
+    service = CameraService(camera, preview_width=512)
+    previews = []
+    service.preview_ready.connect(previews.append)
+    service.start()  # the InstantCamera is opened in the grab thread
+    try:
+        qtbot.waitUntil(lambda: len(previews) >= 5, timeout=int(1000 * (30 / 17.0 + 10)))
+        assert previews[-1].frame_width >= 512 and previews[-1].image.shape[2] == 3
+    finally:
+        service.stop()  # stop grabbing, join, close: no abort at exit
+    assert not service.running and not camera.is_open
