@@ -205,3 +205,34 @@ def test_camera_service_with_the_basler_backend_on_pylon_emulation(qtbot):
     finally:
         service.stop()  # stop grabbing, join, close: no abort at exit
     assert not service.running and not camera.is_open
+
+
+def test_arm_service_drives_the_dobot_client_on_its_pty_emulator(qtbot):
+    from sorter_gui.hardware.dobot import DobotEmulator, DobotMagician
+
+    # the arm's clock at half real time: the 120 mm move below takes ~0.4 s, long enough for the
+    # e-stop to land in it on a busy machine
+    with DobotEmulator(time_scale=0.5) as emu:
+        dobot = DobotMagician(emu.port, time_scale=0.5, request_timeout_s=0.2)
+        service = ArmService(dobot, poll_interval_s=0.05)
+        try:
+            with qtbot.waitSignal(service.connected_changed, timeout=10_000) as connected:
+                service.start()
+            assert connected.args == [True]
+            qtbot.waitUntil(lambda: service.last_pose is not None, timeout=5000)
+            service.set_control_enabled(True)
+            start = dobot.pose()
+            service.jog(0.0, 0.0, 10.0, 0.0).result(10)
+            assert dobot.pose().z == pytest.approx(start.z + 10.0, abs=0.5)
+            far = Pose(start.x, start.y + 120.0, start.z, start.r)
+            moving = service.call(lambda a: a.move_to(far), "long move")
+            queued = service.call(lambda a: a.move_to(start), "queued move")
+            qtbot.waitUntil(lambda: moving.running(), timeout=5000)
+            service.emergency_stop()
+            with pytest.raises(ArmError):
+                moving.result(10)
+            with pytest.raises(ArmStopped, match="dropped by emergency stop"):
+                queued.result(10)
+            assert dobot.pose().y < far.y - 1.0  # it did not get there
+        finally:
+            service.stop()
