@@ -104,6 +104,13 @@ class DetectorConfig(StrictModel):
     steps: int = Field(1, ge=1, le=10)
     score_threshold: float = Field(0.5, ge=0, le=1)
     device: str = "cpu"
+    min_map50: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="use the classical detector instead when the model's recorded validation "
+        "mAP50 (category x direction) is below this",
+    )
 
 
 class PlannerConfig(StrictModel):

@@ -115,6 +115,10 @@ def make_detector(config: AppConfig) -> Detector:
                 "DiffDDet model %s not found: using the classical detector instead",
                 det.model,
             )
+        elif (problem := _below_quality(det.model, det.min_map50)) is not None:
+            log.warning(
+                "DiffDDet model %s %s: using the classical detector instead", det.model, problem
+            )
         else:
             try:
                 from sorter_gui.vision.diffddet import load_detector
@@ -137,6 +141,25 @@ def make_detector(config: AppConfig) -> Detector:
 
     log.info("detector: classical")
     return ClassicDetector()
+
+
+def _below_quality(model: Path, min_map50: float | None) -> str | None:
+    """Why the checkpoint's recorded validation result is not good enough, or None."""
+    if min_map50 is None:
+        return None
+    try:
+        from sorter_gui.vision.diffddet.checkpoint import read_checkpoint
+
+        val = read_checkpoint(model).get("meta", {}).get("val", {})
+    except Exception as exc:  # unreadable: load_detector reports it properly
+        log.debug("no recorded validation in %s: %s", model, exc)
+        return None
+    recorded = val.get("category_direction_map50")
+    if recorded is None:
+        return "records no validation mAP50"
+    if recorded < min_map50:
+        return f"records validation mAP50 {recorded:.3f} < detector.min_map50 {min_map50:g}"
+    return None
 
 
 def make_mapping(config: AppConfig, camera: Camera) -> PlanarMapping:

@@ -126,6 +126,23 @@ def run_job(parts: CellParts, records: JobRecords | None, events: JobEvents) -> 
         camera.close()
 
 
+def table_clear(summary: dict, world: object = None) -> bool:
+    """Did the job end with a clear table? On the simulated cell the world knows the truth, so
+    a detector that misses parts fails visibly (``sim_parts_on_table`` in the summary)."""
+    clear = summary["state"] == "done" and summary["parts_left"] == 0
+    if world is not None:
+        on_table = len(world.parts)  # type: ignore[attr-defined]
+        summary["sim_parts_on_table"] = on_table
+        if on_table:
+            print(
+                f"sorter-job: {on_table} part(s) are still on the simulated table "
+                f"(the detector saw {summary['parts_left']})",
+                file=sys.stderr,
+            )
+            return False
+    return clear
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(logging.WARNING if args.json else logging.INFO)
@@ -142,6 +159,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sorter-job: interrupted (arm emergency-stopped)", file=sys.stderr)
         return 130
+    clear = table_clear(summary, parts.world)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -152,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{summary['path_mm']['planned']:.0f} mm planned vs "
             f"{summary['path_mm']['detection_order']:.0f} mm in detection order"
         )
-    return 0 if summary["state"] == "done" and summary["parts_left"] == 0 else 1
+    return 0 if clear else 1
 
 
 if __name__ == "__main__":

@@ -224,6 +224,13 @@ class MainWindow(QMainWindow):
 
     @Slot(object)
     def on_job_finished(self, summary: dict[str, Any]) -> None:
+        world = self.services.parts.world
+        if world is not None and len(world.parts) > summary["parts_left"]:
+            log.warning(
+                "the simulated table still holds %d part(s); the detector saw %d",
+                len(world.parts),
+                summary["parts_left"],
+            )
         picks = summary["picks"]
         log.info(
             "job %s: %d found, %d left; picks done %d, failed %d, retried %d; %.1f s",

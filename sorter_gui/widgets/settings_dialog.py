@@ -56,6 +56,7 @@ PAGES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("detector", "model", "DiffDDet model file"),
         ("detector", "score_threshold", "Score threshold"),
         ("detector", "steps", "Sampling steps"),
+        ("detector", "min_map50", "Minimum recorded mAP50 (empty: any)"),
     ),
     "Planner": (
         ("planner", "method", "Method"),

@@ -53,3 +53,34 @@ def test_force_sim():
         AppConfig.model_validate({"camera": {"backend": "basler"}, "arm": {"backend": "dobot"}})
     )
     assert config.camera.backend == "sim" and config.arm.backend == "sim"
+
+
+def _checkpoint(path, map50):
+    from sorter_gui.vision.diffddet.checkpoint import save_checkpoint
+    from sorter_gui.vision.diffddet.config import ModelConfig
+    from sorter_gui.vision.diffddet.model import DiffDDet
+
+    meta = {} if map50 is None else {"val": {"category_direction_map50": map50}}
+    return save_checkpoint(path, DiffDDet(ModelConfig(input_width=64, input_height=64)), meta)
+
+
+def test_a_model_below_the_quality_bar_falls_back(tmp_path, caplog):
+    from sorter_gui.vision.diffddet import DiffDDetDetector
+
+    weak = _checkpoint(tmp_path / "weak.pt", 0.08)
+    good = _checkpoint(tmp_path / "good.pt", 0.93)
+    unrated = _checkpoint(tmp_path / "unrated.pt", None)
+
+    def detector(model, bar):
+        cfg = AppConfig(detector=DetectorConfig(kind="diffddet", model=model, min_map50=bar))
+        return make_detector(cfg)
+
+    with caplog.at_level(logging.WARNING):
+        assert isinstance(detector(weak, 0.5), ClassicDetector)
+    assert "records validation mAP50 0.080 < detector.min_map50 0.5" in caplog.text
+    assert isinstance(detector(good, 0.5), DiffDDetDetector)
+    assert isinstance(detector(weak, None), DiffDDetDetector)  # no bar: used as it is
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert isinstance(detector(unrated, 0.5), ClassicDetector)
+    assert "records no validation mAP50" in caplog.text

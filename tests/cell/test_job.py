@@ -166,3 +166,20 @@ def test_a_broken_camera_faults_the_job(cell):
     summary = job.run()
     assert summary["state"] == "faulted"
     assert "no camera frame" in summary["reason"]
+
+
+def test_parts_the_detector_misses_fail_the_job_on_the_simulated_cell(cell, capsys):
+    from sorter_gui.cell.job_cli import table_clear
+
+    blind = SortJob(
+        cell.job_settings(),
+        direct_capture(cell.camera),
+        lambda image: [],
+        plan_function(cell.config.planner),
+        DirectArm(cell.arm),
+    )
+    summary = blind.run()
+    assert summary["state"] == "done" and summary["parts_left"] == 0  # all the job can know
+    assert not table_clear(summary, cell.world)
+    assert summary["sim_parts_on_table"] == len(cell.world.parts) > 0
+    assert "still on the simulated table" in capsys.readouterr().err
