@@ -29,10 +29,13 @@ from sorter_gui.hardware.arm import (
     ArmStopped,
     GripperState,
     MoveMode,
+    PickParams,
     Pose,
     wrap_degrees,
 )
 from sorter_gui.sim.world import GraspResult, SimWorld
+
+_DEFAULT_PICK = PickParams()
 
 log = logging.getLogger(__name__)
 
@@ -129,6 +132,8 @@ class SimArm(Arm):
         self._on_pose = on_pose
         self._connected = False
         self._estop = threading.Event()
+        self._estops = 0  # e-stops so far; a pick cycle notes it so none between its steps is lost
+        self._cycle_estops: int | None = None
         self._stop_after = threading.Event()
         self._alarms: tuple[int, ...] = ()
         self._lock = threading.Lock()
@@ -182,7 +187,7 @@ class SimArm(Arm):
         points = self._waypoints(self.world.tool_pose, target, mode)
         for p in points[1:-1]:
             self.limits.check(p)
-        self._estop.clear()
+        self._arm_estop()
         self._stop_after.clear()
         self.moves += 1
         self._follow(points)
@@ -220,6 +225,20 @@ class SimArm(Arm):
         if self._on_pose is not None:
             self._on_pose(pose)
 
+    def _arm_estop(self) -> None:
+        """Re-arm the e-stop event for the next command; within a pick cycle, an e-stop that
+        came between two of its steps still stops it."""
+        self._estop.clear()
+        if self._cycle_estops is not None and self._cycle_estops != self._estops:
+            raise ArmStopped("emergency stop during the pick cycle")
+
+    def pick_and_place(self, pick: Pose, drop: Pose, params: PickParams = _DEFAULT_PICK) -> None:
+        self._cycle_estops = self._estops
+        try:
+            super().pick_and_place(pick, drop, params)
+        finally:
+            self._cycle_estops = None
+
     def _wait(self, seconds: float, what: str) -> None:
         if seconds > 0 and self._estop.wait(seconds * self.time_scale):
             raise ArmStopped(f"emergency stop during {what}")
@@ -233,14 +252,14 @@ class SimArm(Arm):
         if seconds < 0 or not math.isfinite(seconds):
             raise ValueError(f"dwell: seconds must be >= 0, got {seconds!r}")
         self._ready()
-        self._estop.clear()
+        self._arm_estop()
         self._wait(seconds, f"a {seconds:g} s wait")
         self._check_stop_after()
 
     def set_gripper(self, state: GripperState) -> None:
         self._ready()
         state = GripperState(state)
-        self._estop.clear()
+        self._arm_estop()
         if state == GripperState.CLOSED:
             self._wait(self.gripper_time_s, "closing the gripper")
             if self.world.gripper != GripperState.CLOSED:
@@ -278,6 +297,7 @@ class SimArm(Arm):
         self._stop_after.set()
 
     def emergency_stop(self) -> None:
+        self._estops += 1
         self._estop.set()
         log.warning("simulated arm: emergency stop")
 

@@ -157,6 +157,25 @@ def test_emergency_stop_interrupts_a_dwell() -> None:
     assert time.monotonic() - t0 < 1.0
 
 
+def test_an_emergency_stop_between_two_steps_of_a_pick_stops_the_cycle() -> None:
+    world, part = _one_part_world()
+    arm = _arm(world)
+    opened = arm.set_gripper
+
+    def open_then_estop(state: GripperState) -> None:
+        opened(state)
+        if state == GripperState.OPEN:
+            arm.emergency_stop()  # lands after the step, before the descent starts
+
+    arm.set_gripper = open_then_estop  # type: ignore[method-assign]
+    pick = Pose(part.x_mm, part.y_mm, 0.0, gripper_r_for_part(part.angle_deg))
+    with pytest.raises(ArmStopped, match="pick cycle"):
+        arm.pick_and_place(pick, Pose(*world.bins["inductance"]), PickParams())
+    assert arm.pose().z == pytest.approx(PickParams().approach_z_mm)  # never descended
+    assert part in world.parts
+    arm.move_to(Pose(200, 0, 0, 0))  # the next command after the e-stop runs normally
+
+
 def test_alarms_block_motion_until_cleared_and_disconnected_refuses() -> None:
     world, _ = _one_part_world()
     arm = _arm(world)
