@@ -144,8 +144,8 @@ def test_estop_aborts_the_current_motion(cell, config):
     runner = threading.Thread(target=lambda: result.update(job.run()))
     runner.start()
     assert events.first_pick.wait(job_budget_s(cell.arm, config, 0))
-    cell.arm.emergency_stop()  # the e-stop lane: straight to the driver
-    job.estop()
+    job.estop()  # as JobService.estop does: mark the job, then the e-stop lane to the driver
+    cell.arm.emergency_stop()
     runner.join(pick_seconds(cell.arm, config) + 5)
     assert not runner.is_alive()
     assert result["state"] == "stopped" and result["reason"] == "emergency stop"
