@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     ap.add_argument("--cache", type=Path, default=None, help="test-set cache folder")
     ap.add_argument("--no-classic", action="store_true")
-    ap.add_argument("--four-step-map", action="store_true", help="also score 4-step inference")
+    ap.add_argument("--four-step-map", action="store_true", help="4-step mAP too (shipped model)")
     ap.add_argument("--json", type=Path, help="also write the figures as JSON")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -190,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         lat4 = latency_ms(det4, dataset, args.latency_frames)
         rows.append(row(name, metrics, lat1, lat4))
         rows[-1]["operating_points"] = operating_points(dataset, found, (0.3, 0.5))
-        if args.four_step_map:
+        if args.four_step_map and not rows[:-1]:  # the shipped model only
             m4, _, _ = score(det4, dataset)
             rows.append(row(f"{name}, 4 steps", m4, None, lat4))
         print(f"scored {name} ({path})", file=sys.stderr, flush=True)
