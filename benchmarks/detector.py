@@ -153,6 +153,7 @@ def markdown(rows: list[dict], images: int, threads: int) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="the shipped DiffDDet")
+    ap.add_argument("--name", default="DiffDDet (SFCL), shipped", help="its row's name")
     ap.add_argument(
         "--ablation", action="append", default=[], metavar="NAME=PATH",
         help="another checkpoint to score (repeatable), e.g. 'plain focal=runs/x/best.pt'",
@@ -168,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     out_dir = testset_dir(args.images, TEST_SET_SEED, WIDTH, HEIGHT, args.cache)
     dataset = make_test_set(out_dir, images=args.images, width=WIDTH, height=HEIGHT)
-    models: list[tuple[str, Path]] = [("DiffDDet (SFCL)", args.model)]
+    models: list[tuple[str, Path]] = [(args.name, args.model)]
     for item in args.ablation:
         name, sep, path = item.partition("=")
         if not sep:
