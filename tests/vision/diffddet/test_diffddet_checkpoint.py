@@ -133,3 +133,12 @@ def test_export_keeps_weights_and_sets_inference_proposals(tmp_path: Path, saved
     frame = np.zeros((64, 96, 3), np.uint8)
     assert len(detector.detect(frame)) <= 30
     assert export_main([str(tmp_path / "missing.pt"), str(dst)]) == 2
+
+
+def test_the_shipped_model_loads_and_detects() -> None:
+    shipped = Path(__file__).resolve().parents[3] / "resources" / "models" / "diffddet.pt"
+    assert shipped.stat().st_size < 30 * 1024 * 1024
+    detector = load_detector(shipped)
+    assert detector.model.cfg.has_direction_head
+    frame = np.full((512, 640, 3), 60, np.uint8)  # an empty dark table
+    assert all(d.score >= 0.5 for d in detector.detect(frame))
