@@ -61,9 +61,11 @@ def make_detector(args: argparse.Namespace) -> Detector:
             return load_detector(
                 args.model, device=args.device, steps=args.steps, score_threshold=threshold
             )
-        except (ValueError, OSError, RuntimeError) as exc:
-            # CheckpointError is a ValueError subclass or similar; show it in one line
-            raise InputError(f"{args.model}: {exc}") from None
+        except (ValueError, OSError, RuntimeError) as exc:  # CheckpointError names the file
+            message = str(exc)
+            raise InputError(
+                message if str(args.model) in message else f"{args.model}: {message}"
+            ) from None
     from sorter_gui.vision.classic import ClassicDetector
 
     threshold = 0.0 if args.score_threshold is None else args.score_threshold

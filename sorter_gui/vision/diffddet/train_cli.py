@@ -18,6 +18,7 @@ import torch
 import torch.distributed as dist
 
 from sorter_gui.config import ConfigError
+from sorter_gui.log import setup_logging
 from sorter_gui.vision.dataset import CocoDataset, DatasetError
 from sorter_gui.vision.diffddet.checkpoint import CheckpointError, read_checkpoint
 from sorter_gui.vision.diffddet.config import load_run_config
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    setup_logging(logging.INFO)
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     try:
         if device.startswith("cuda") and not torch.cuda.is_available():
