@@ -115,15 +115,38 @@ def run_job(parts: CellParts, records: JobRecords | None, events: JobEvents) -> 
                 events=events,
                 records=records,
             )
-            try:
-                return job.run()
-            except KeyboardInterrupt:
-                arm.emergency_stop()  # Ctrl+C: the arm stops now, not after its motion
-                raise
+            return run_interruptibly(job, arm)
         finally:
             arm.close()
     finally:
         camera.close()
+
+
+def run_interruptibly(job: SortJob, arm: Arm) -> dict:
+    """Run the job in a worker thread while the main thread only waits, so Ctrl+C lands in that
+    wait (never inside a lock or an event the job or the driver is using) and then stops the
+    job and emergency-stops the arm at once, not after the current motion."""
+    outcome: dict = {}
+
+    def work() -> None:
+        try:
+            outcome["summary"] = job.run()
+        except BaseException as exc:  # handed to the main thread
+            outcome["error"] = exc
+
+    worker = threading.Thread(target=work, name="sorter-job", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.1)
+    except KeyboardInterrupt:
+        job.estop()
+        arm.emergency_stop()
+        worker.join(10.0)
+        raise
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["summary"]
 
 
 def table_clear(summary: dict, world: object = None) -> bool:
