@@ -46,6 +46,16 @@ def save_checkpoint(
     return atomic_write_bytes(path, buffer.getvalue())
 
 
+def load_failure(exc: Exception) -> str:
+    """Why torch.load refused a file, in a few words. torch's weights-only refusal comes with
+    advice to load with ``weights_only=False``, which would run code from the file: never shown."""
+    text = str(exc).strip()
+    if "weights_only" in text or "Weights only load failed" in text:
+        return "not a weights-only file: it is corrupt, or holds pickled code or objects"
+    first = text.splitlines()[0] if text else type(exc).__name__
+    return first[:200]
+
+
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """The checked payload of a checkpoint file (tensors on the CPU)."""
     p = Path(path)
@@ -54,9 +64,9 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         payload = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds for corrupt or unsafe files
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CheckpointError(
-            f"{p}: cannot be read as a safe PyTorch checkpoint ({first[:200]}); expected {EXPECTED}"
+            f"{p}: cannot be read as a safe PyTorch checkpoint ({load_failure(exc)}); "
+            f"expected {EXPECTED}"
         ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         found = f"format {payload.get('format')!r}" if isinstance(payload, dict) else type(payload)

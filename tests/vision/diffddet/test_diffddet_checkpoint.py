@@ -80,8 +80,9 @@ def test_foreign_checkpoint(tmp_path: Path) -> None:
 def test_unsafe_pickle_is_refused(tmp_path: Path) -> None:
     evil = tmp_path / "evil.pt"
     torch.save({"format": "sorter_gui.diffddet", "obj": Path("x")}, evil)
-    with pytest.raises(CheckpointError, match="safe"):
+    with pytest.raises(CheckpointError, match="safe") as info:
         load_detector(evil)
+    assert "weights_only=False" not in str(info.value)  # never advise running the file's code
 
 
 def test_mismatched_weights(tmp_path: Path, saved) -> None:
