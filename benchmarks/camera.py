@@ -30,6 +30,7 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 import cv2
 import numpy as np
 
+from sorter_gui.cell.frames import LatestFrame
 from sorter_gui.hardware.basler import BaslerCamera, BaslerSettings
 from sorter_gui.hardware.camera import CameraDisconnected, Frame
 
@@ -71,24 +72,12 @@ def scene_image(folder: Path) -> Path:
     return path
 
 
-class LatestSlot:
-    """The hand-over between the camera thread and the consumer: newest frame only."""
-
-    def __init__(self) -> None:
-        self._cond = threading.Condition()
-        self._frame: Frame | None = None
-
-    def put(self, frame: Frame) -> None:
-        with self._cond:
-            self._frame = frame
-            self._cond.notify()
-
-    def take(self, timeout_s: float) -> Frame | None:
-        with self._cond:
-            if self._frame is None:
-                self._cond.wait(timeout_s)
-            frame, self._frame = self._frame, None
-            return frame
+def next_frame(latest: LatestFrame, after: Frame | None, timeout_s: float) -> Frame | None:
+    """The first frame newer than ``after``, or None when none came in time."""
+    try:
+        return latest.wait_after(0.0 if after is None else after.timestamp_s + 1e-9, timeout_s)
+    except TimeoutError:
+        return None
 
 
 def run(source: str, strategy: str, seconds: float, warmup_s: float, folder: Path) -> Run:
@@ -108,7 +97,7 @@ def run(source: str, strategy: str, seconds: float, warmup_s: float, folder: Pat
         output_queue_size=2,
     )
     result = Run(source, strategy)
-    slot = LatestSlot()
+    latest = LatestFrame()
     stop = threading.Event()
     measuring = threading.Event()
     camera = BaslerCamera(settings)
@@ -135,23 +124,25 @@ def run(source: str, strategy: str, seconds: float, warmup_s: float, folder: Pat
                     result.seconds = frame.timestamp_s - first_at
                     result.grab_thread_cpu_s = time.thread_time() - cpu_at_start
                 result.frames += 1
-            slot.put(frame)
+            latest.put(frame)
 
     worker = threading.Thread(target=camera_thread, name="camera")
     worker.start()
     failed_at_start = 0
     try:
         deadline = time.monotonic() + warmup_s
+        shown: Frame | None = None
         while time.monotonic() < deadline:
-            slot.take(0.2)
+            shown = next_frame(latest, shown, 0.2) or shown
         failed_at_start = camera.stats.failed
         cpu0 = time.process_time()
         measuring.set()
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
-            frame = slot.take(0.2)
+            frame = next_frame(latest, shown, 0.2)
             if frame is None:
                 continue
+            shown = frame
             t0 = time.perf_counter()
             small = cv2.resize(frame.image, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
             h, w = small.shape[:2]
