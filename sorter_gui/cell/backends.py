@@ -12,6 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from sorter_gui.calibration.mapping import PlanarMapping
+from sorter_gui.calibration.store import (
+    ArmIdentity,
+    CalibrationFileError,
+    CameraIdentity,
+    load_calibration,
+)
 from sorter_gui.cell.job import JobSettings
 from sorter_gui.cell.tasks import Point3
 from sorter_gui.config import AppConfig, ConfigError
@@ -162,13 +168,32 @@ def _below_quality(model: Path, min_map50: float | None) -> str | None:
     return None
 
 
-def make_mapping(config: AppConfig, camera: Camera) -> PlanarMapping:
-    """The calibration: a file, else the config's homography, else (sim) the camera's own."""
+def setup_identity(
+    config: AppConfig, camera: Camera, arm: Arm
+) -> tuple[CameraIdentity, ArmIdentity]:
+    """The (CameraIdentity, ArmIdentity) a calibration file is bound to: what the camera
+    reports (serial and size once open), else what the config says."""
+    info = camera.info()
+    serial = info.get("serial") or config.camera.serial
+    camera_id = CameraIdentity(
+        name=str(info.get("name") or camera.name),
+        serial=None if serial is None else str(serial),
+        width=info.get("width") or config.camera.width,
+        height=info.get("height") or config.camera.height,
+    )
+    return camera_id, ArmIdentity(name=arm.name, serial=config.arm.port)
+
+
+def make_mapping(config: AppConfig, camera: Camera, arm: Arm) -> PlanarMapping:
+    """The calibration: a file (refused when made with another camera or arm), else the
+    config's homography, else (sim) the camera's own."""
     cal = config.calibration
     if cal.file is not None and Path(cal.file).is_file():
-        from sorter_gui.calibration.store import load_calibration
-
-        mapping = load_calibration(cal.file).mapping
+        camera_id, arm_id = setup_identity(config, camera, arm)
+        try:
+            mapping = load_calibration(cal.file, camera=camera_id, arm=arm_id).mapping
+        except CalibrationFileError as exc:
+            raise ConfigError(f"calibration.file: {exc}") from None
         log.info("calibration from %s", cal.file)
         return mapping
     if cal.homography is not None:
@@ -224,6 +249,6 @@ def build_cell(config: AppConfig) -> CellParts:
     feed = PoseFeed() if config.arm.backend == "sim" else None
     arm = make_arm(config, world, feed=feed)
     detector = make_detector(config)
-    mapping = make_mapping(config, camera)
+    mapping = make_mapping(config, camera, arm)
     bins = make_bins(config, world if config.arm.backend == "sim" else None)
     return CellParts(config, camera, arm, detector, mapping, bins, world, feed)

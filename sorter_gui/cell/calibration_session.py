@@ -50,6 +50,7 @@ from sorter_gui.calibration.store import (
     save_calibration,
 )
 from sorter_gui.cell.arm_service import ArmService
+from sorter_gui.cell.backends import setup_identity
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.threads import start_worker, stop_thread
 from sorter_gui.hardware.arm import ArmError, ArmLimits, MoveMode, Pose
@@ -167,6 +168,9 @@ class CalibrationWorker(QObject):
             found = 0
             self.progress.emit(0, len(targets))
             for i, target in enumerate(targets):
+                # an e-stop between two moves is an error like one during a move
+                if self._s.arm.estopped:
+                    raise ArmError(f"emergency stop after {i} of {len(targets)} points")
                 if self._s.cancel_requested():
                     self.message.emit(f"grid cancelled after {i} of {len(targets)} points")
                     return
@@ -296,14 +300,7 @@ class CalibrationSession(QObject):
         "use for sorting" hands the mapping to the sorting job."""
         parts = services.parts
         config = parts.config
-        info = parts.camera.info()
-        camera_id = CameraIdentity(
-            name=str(info.get("name") or parts.camera.name),
-            serial=None if info.get("serial") is None else str(info.get("serial")),
-            width=info.get("width") or config.camera.width,
-            height=info.get("height") or config.camera.height,
-        )
-        arm_id = ArmIdentity(name=parts.arm.name, serial=config.arm.port)
+        camera_id, arm_id = setup_identity(config, parts.camera, parts.arm)
         world = parts.world
         show = None
         radius = None

@@ -36,16 +36,53 @@ def test_configured_homography_and_bins_win(config, parts):
     cfg = config.model_copy(
         update={"calibration": CalibrationConfig(homography=h, angle_offset_deg=5.0)}
     )
-    mapping = make_mapping(cfg, parts.camera)
+    mapping = make_mapping(cfg, parts.camera, parts.arm)
     assert mapping.gripper_offset_deg == 5.0
     np.testing.assert_allclose(mapping.pixel_to_table([(0.0, 0.0)])[0], (250.0, 60.0))
     bad = config.model_copy(update={"calibration": CalibrationConfig(homography=[[0.0] * 3] * 3)})
     with pytest.raises(ConfigError, match=r"calibration\.homography"):
-        make_mapping(bad, parts.camera)
+        make_mapping(bad, parts.camera, parts.arm)
     moved = config.model_copy(update={"bins": {"drcode": BinConfig(x_mm=150.0, y_mm=200.0)}})
     assert make_bins(moved, parts.world)["drcode"] == (150.0, 200.0, -20.0)
     with pytest.raises(ConfigError, match="no bin for"):
         make_bins(config)
+
+
+def _calibration_file(path, camera_id, arm_id, parts):
+    from sorter_gui.calibration.fit import fit_planar
+    from sorter_gui.calibration.store import make_calibration, save_calibration
+
+    pixels = np.array([(x, y) for x in (100.0, 600.0, 1100.0) for y in (100.0, 500.0, 900.0)])
+    table = parts.camera.mapping().pixel_to_table(pixels)
+    return save_calibration(path, make_calibration(fit_planar(pixels, table), camera_id, arm_id))
+
+
+def test_a_calibration_file_is_used_only_with_the_camera_and_arm_it_was_made_with(
+    config, parts, tmp_path
+):
+    from sorter_gui.calibration.store import ArmIdentity, CameraIdentity
+
+    here = CameraIdentity(name="sim-camera", width=1280, height=1024)
+    ours = _calibration_file(tmp_path / "ours.json", here, ArmIdentity(name="sim-arm"), parts)
+    cfg = config.model_copy(update={"calibration": CalibrationConfig(file=ours)})
+    mapping = build_cell(cfg).mapping
+    np.testing.assert_allclose(
+        mapping.pixel_to_table([(640.0, 512.0)]),
+        parts.camera.mapping().pixel_to_table([(640.0, 512.0)]),
+        atol=1e-3,
+    )
+    other = CameraIdentity(name="sim-camera", width=2448, height=2048)
+    theirs = _calibration_file(tmp_path / "theirs.json", other, ArmIdentity(name="sim-arm"), parts)
+    cfg = config.model_copy(update={"calibration": CalibrationConfig(file=theirs)})
+    with pytest.raises(
+        ConfigError, match=r"calibration\.file: .*theirs\.json: made for another setup.*width"
+    ):
+        build_cell(cfg)
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    cfg = config.model_copy(update={"calibration": CalibrationConfig(file=broken)})
+    with pytest.raises(ConfigError, match=r"calibration\.file: .*broken\.json"):
+        build_cell(cfg)
 
 
 def test_force_sim():
