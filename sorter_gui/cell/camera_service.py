@@ -34,6 +34,7 @@ class GrabWorker(QObject):
     def run(self) -> None:
         thread = QThread.currentThread()
         backoff = 0.2
+        lost = False
         try:
             while not thread.isInterruptionRequested():
                 try:
@@ -44,7 +45,18 @@ class GrabWorker(QObject):
                     frame = self._camera.grab(timeout_s=0.5)
                 except TimeoutError:
                     continue
-                except (CameraDisconnected, CameraError) as exc:
+                except CameraDisconnected as exc:
+                    # The backend reconnects on later grabs, with its own back-off: keep
+                    # calling grab, report the loss once.
+                    if thread.isInterruptionRequested():
+                        break
+                    if not lost:
+                        log.error("camera: %s (waiting for it to come back)", exc)
+                        self.error.emit(f"camera: {exc}")
+                        lost = True
+                    self._sleep_interruptible(thread, 0.1)
+                    continue
+                except CameraError as exc:
                     if thread.isInterruptionRequested():
                         break
                     log.error("camera: %s (retrying in %.1f s)", exc, backoff)
@@ -53,6 +65,9 @@ class GrabWorker(QObject):
                     self._sleep_interruptible(thread, backoff)
                     backoff = min(backoff * 2, 5.0)
                     continue
+                if lost:
+                    log.info("camera %s is back", self._camera.name)
+                    lost = False
                 self.meter.tick(frame.timestamp_s)
                 self._latest.put(frame)
                 self.frame_grabbed.emit(frame)

@@ -207,6 +207,32 @@ def test_camera_service_with_the_basler_backend_on_pylon_emulation(qtbot):
     assert not service.running and not camera.is_open
 
 
+def test_an_unplugged_basler_camera_is_reported_once_and_its_own_reconnect_resumes_frames(
+    qtbot,
+):
+    from sorter_gui.config import CameraConfig
+    from sorter_gui.hardware.camera_factory import make_camera
+
+    camera = make_camera(CameraConfig(backend="basler", fps=17.0))
+    service = CameraService(camera, preview_width=256)
+    previews, errors = [], []
+    service.preview_ready.connect(previews.append)
+    service.error.connect(errors.append)
+    service.start()
+    try:
+        qtbot.waitUntil(lambda: len(previews) >= 3, timeout=15_000)
+        camera.instant_camera.FirePnPCallback.Execute()  # pylon's device-removal event
+        qtbot.waitUntil(lambda: len(errors) >= 1, timeout=10_000)
+        seen = len(previews)
+        qtbot.waitUntil(lambda: len(previews) >= seen + 3, timeout=15_000)
+        assert "lost" in errors[0] and len(errors) == 1
+        # the backend's reconnect by serial did it, not a close and reopen by the service
+        assert camera.stats.removals == 1 and camera.stats.reconnects == 1
+    finally:
+        service.stop()
+    assert not camera.is_open
+
+
 def test_arm_service_drives_the_dobot_client_on_its_pty_emulator(qtbot):
     from sorter_gui.hardware.dobot import DobotEmulator, DobotMagician
 
