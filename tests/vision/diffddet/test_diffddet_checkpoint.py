@@ -143,3 +143,29 @@ def test_the_shipped_model_loads_and_detects() -> None:
     assert detector.model.cfg.has_direction_head
     frame = np.full((512, 640, 3), 60, np.uint8)  # an empty dark table
     assert all(d.score >= 0.5 for d in detector.detect(frame))
+
+
+def test_the_shipped_model_finds_most_parts_with_their_direction() -> None:
+    """At the product's threshold, on rendered tables it was not trained on: a floor well
+    under the benchmarked recall, so that only a broken or swapped model fails it."""
+    from torchvision.ops import box_iou
+
+    from sorter_gui.sim.synth import synth_sample
+
+    shipped = Path(__file__).resolve().parents[3] / "resources" / "models" / "diffddet.pt"
+    detector = load_detector(shipped, score_threshold=0.5)
+    found = total = 0
+    for seed in (910_001, 910_002, 910_003, 910_004):
+        image, labels = synth_sample(seed, 640, 512)
+        dets = detector.detect(image)
+        total += len(labels)
+        if not dets:
+            continue
+        truth = torch.tensor([[x, y, x + w, y + h] for x, y, w, h in (p.bbox_xywh for p in labels)])
+        iou = box_iou(truth, torch.tensor([d.box_xyxy for d in dets]))
+        for i, part in enumerate(labels):
+            found += any(
+                iou[i, j] >= 0.5 and d.category == part.category and d.direction == part.direction
+                for j, d in enumerate(dets)
+            )
+    assert found >= 0.7 * total, f"found {found} of {total} parts"
