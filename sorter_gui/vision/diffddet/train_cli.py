@@ -1,6 +1,6 @@
 """``sorter-train``: train DiffDDet on a COCO folder written by ``sorter-dataset``.
 
-    sorter-train --data DIR [--val DIR] --config CFG --out RUN_DIR [--resume]
+    sorter-train --data DIR [--val DIR] --config CFG --out RUN_DIR [--resume] [--seed N]
 
 Multi-process (DistributedDataParallel): ``torchrun --nproc_per_node N -m
 sorter_gui.vision.diffddet.train_cli ...`` (gloo on the CPU, NCCL on GPUs).
@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
     p.add_argument("--device", default=None, help="cpu, cuda, cuda:0 (default: cuda if present)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--seed", type=int, default=None, help="override [train] seed (weights, data order, noise)"
+    )
     return p
 
 
@@ -52,6 +55,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if device.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError(f"--device {device}: CUDA is not available")
         cfg = load_run_config(args.config)
+        if args.seed is not None:
+            cfg = cfg.model_copy(update={"train": cfg.train.model_copy(update={"seed": args.seed})})
         data = CocoDataset.load(args.data)
         val = CocoDataset.load(args.val) if args.val else None
         distributed = setup_distributed(device)

@@ -78,6 +78,20 @@ def test_train_writes_outputs_and_resumes(tmp_path: Path, bars: Path, capsys) ->
     assert json.loads((out / "summary.json").read_text())["iterations"] == 5
 
 
+def test_seed_overrides_the_config_and_changes_the_run(tmp_path: Path, bars: Path) -> None:
+    cfg = _config(tmp_path / "cfg.toml", 2)
+
+    def run(name: str, *extra: str) -> list[float]:
+        out = tmp_path / name
+        args = ["--data", str(bars), "--config", str(cfg), "--out", str(out), "--no-progress"]
+        assert main([*args, *extra]) == 0
+        assert ("seed = 7" in (out / "config.toml").read_text()) == ("7" in extra)
+        return [r["total"] for r in _rows(out / "losses.jsonl")]
+
+    assert run("a", "--seed", "7") == run("b", "--seed", "7")
+    assert run("c", "--seed", "7") != run("d")
+
+
 def test_bad_config_is_a_one_line_error(tmp_path: Path, bars: Path, capsys) -> None:
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[model]\nnum_stages = 0\n")
