@@ -311,7 +311,10 @@ def test_emergency_stop_during_a_long_move_stops_the_queue(
     waiter.join(1.0)
     assert not waiter.is_alive() and len(errors) == 1 and isinstance(errors[0], ArmStopped)
     assert dobot.last_estop_write_s is not None and dobot.last_estop_write_s < 0.05
-    assert emulator.queue_length == 0 and not emulator.is_moving
+    # the client gives up at once; the device stops when its serial thread reads the command
+    wait_until(
+        lambda: emulator.queue_length == 0 and not emulator.is_moving, 1.0, "the device to stop"
+    )
     stopped = emulator.pose
     assert 210.0 < stopped.x < 300.0
     ran = emulator.executed

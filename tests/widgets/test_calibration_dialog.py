@@ -181,6 +181,8 @@ def test_capture_lens_and_refusals(qtbot, dialog, services, cell_config, tmp_pat
         qtbot.mouseClick(d.capture_button, Qt.MouseButton.LeftButton)
     assert "no marker visible" in d.status.text()
     assert session.points == []
+    # the message comes before the worker's "not busy": the capture button is enabled after it
+    qtbot.waitUntil(lambda: not session.busy and d.capture_button.isEnabled(), timeout=5000)
     # Move into view and capture.
     target = Pose(220.0, 10.0, -45.0, 0.0)
     services.arm.call(lambda a: a.move_to(target), "move").result(
