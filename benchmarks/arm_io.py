@@ -25,7 +25,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
-from sorter_gui.hardware.arm import ArmError, MoveMode, PickParams, Pose
+from sorter_gui.domain.arm import ArmError, MoveMode, PickParams, Pose
 from sorter_gui.hardware.dobot import DobotEmulator, DobotMagician
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.dobot.motion import MotionParams, motion_time_s

@@ -29,8 +29,8 @@ from sorter_gui.cell.job import JobEvents, PickOutcome
 from sorter_gui.cell.job_cli import run_job
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.config import load_app_config
+from sorter_gui.domain.angles import grasp_angle_error
 from sorter_gui.fileio import atomic_write_json
-from sorter_gui.hardware.arm import grasp_angle_error
 from sorter_gui.hardware.camera import Frame
 
 TIME_SCALE = 0.02

@@ -20,7 +20,7 @@ import time  # noqa: E402
 
 import cv2  # noqa: E402
 
-from sorter_gui.hardware.arm import Pose  # noqa: E402
+from sorter_gui.domain.arm import Pose  # noqa: E402
 from sorter_gui.sim import CameraMount, SimCamera, SimWorld, make_scene, synth_sample  # noqa: E402
 
 

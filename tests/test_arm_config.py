@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from sorter_gui.config import AppConfig, ConfigError, load_app_config, parse_model
-from sorter_gui.hardware.arm import ArmLimits
+from sorter_gui.domain.arm import ArmLimits
 
 
 def load(tmp_path: Path, text: str) -> AppConfig:

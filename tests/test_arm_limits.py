@@ -2,7 +2,8 @@ from __future__ import annotations
 
 import pytest
 
-from sorter_gui.hardware.arm import ArmLimitError, ArmLimits, MoveMode, Pose, grasp_angle_error
+from sorter_gui.domain.angles import grasp_angle_error
+from sorter_gui.domain.arm import ArmLimitError, ArmLimits, MoveMode, Pose
 
 
 def test_reachable_pose_passes() -> None:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sorter_gui.catalogue import (
+from sorter_gui.domain.catalogue import (
+    CATEGORY_RGB,
     PALETTE_RGB,
     PAPER_CATALOGUE,
     PAPER_PARTS,
@@ -13,7 +14,6 @@ from sorter_gui.catalogue import (
     check_catalogue,
     check_part_names,
 )
-from sorter_gui.domain import CATEGORY_RGB
 from sorter_gui.vision.detection import CATEGORIES, Detection, Detector
 
 

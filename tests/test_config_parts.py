@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from sorter_gui.config import AppConfig, ConfigError, load_app_config
-from sorter_gui.vision.classic_rules import PAPER_RULES, PartRule
+from sorter_gui.domain.part_rules import PAPER_RULES, PartRule
 
 EXAMPLE = """
 [parts.resistor]

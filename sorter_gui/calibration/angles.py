@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 
 from sorter_gui.calibration.mapping import PlanarMapping
-from sorter_gui.hardware.arm import ArmLimits, Pose, gripper_r_for_part
+from sorter_gui.domain.angles import gripper_r_for_part
+from sorter_gui.domain.arm import ArmLimits, Pose
 from sorter_gui.vision.detection import DIRECTION_DEGREES, NUM_DIRECTIONS, Detection
 
 

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from sorter_gui.calibration.lens import LensModel
-from sorter_gui.hardware.arm import gripper_r_for_part
+from sorter_gui.domain.angles import gripper_r_for_part
 
 
 def apply_homography(h: np.ndarray, points: ArrayLike) -> np.ndarray:

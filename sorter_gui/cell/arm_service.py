@@ -18,8 +18,7 @@ from typing import Any
 from PySide6.QtCore import QObject, QThread, QTimer, Signal, Slot
 
 from sorter_gui.cell.threads import start_worker, stop_thread
-from sorter_gui.hardware.arm import (
-    Arm,
+from sorter_gui.domain.arm import (
     ArmError,
     ArmRecovery,
     ArmStopped,
@@ -28,6 +27,7 @@ from sorter_gui.hardware.arm import (
     PickParams,
     Pose,
 )
+from sorter_gui.hardware.arm import Arm
 
 log = logging.getLogger(__name__)
 

@@ -22,12 +22,13 @@ from sorter_gui.calibration.store import (
     CameraIdentity,
     load_calibration,
 )
-from sorter_gui.catalogue import Catalogue, CatalogueError, check_catalogue
 from sorter_gui.cell.cell_catalogue import CellCatalogue, cell_catalogue
 from sorter_gui.cell.job import JobSettings
 from sorter_gui.cell.tasks import Point3
 from sorter_gui.config import AppConfig, ConfigError
-from sorter_gui.hardware.arm import Arm, ArmError, Pose
+from sorter_gui.domain.arm import ArmError, Pose
+from sorter_gui.domain.catalogue import Catalogue, CatalogueError, check_catalogue
+from sorter_gui.hardware.arm import Arm
 from sorter_gui.hardware.camera import Camera
 from sorter_gui.hardware.camera_factory import make_camera
 from sorter_gui.vision.detection import Detector

@@ -53,7 +53,7 @@ from sorter_gui.cell.arm_service import ArmService
 from sorter_gui.cell.backends import setup_identity
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.threads import start_worker, stop_thread
-from sorter_gui.hardware.arm import ArmError, ArmLimits, MoveMode, Pose
+from sorter_gui.domain.arm import ArmError, ArmLimits, MoveMode, Pose
 from sorter_gui.hardware.camera import Frame
 
 log = logging.getLogger(__name__)

@@ -17,9 +17,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from sorter_gui.catalogue import Catalogue, describe
 from sorter_gui.cell.tasks import Point3
 from sorter_gui.config import AppConfig, ConfigError
+from sorter_gui.domain.catalogue import Catalogue, describe
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,6 @@ import cv2
 import numpy as np
 
 from sorter_gui.calibration.mapping import PlanarMapping
-from sorter_gui.catalogue import PAPER_PARTS
 from sorter_gui.cell.records import (
     JobRecords,
     PickRecord,
@@ -46,7 +45,7 @@ from sorter_gui.cell.records import (
 from sorter_gui.cell.records_writer import RecordsWriter
 from sorter_gui.cell.resume import pending_attempts, settle_pending
 from sorter_gui.cell.tasks import PickTask, Point3, remaining_near, tasks_from_detections
-from sorter_gui.hardware.arm import (
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmError,
     ArmLimitError,
@@ -57,6 +56,7 @@ from sorter_gui.hardware.arm import (
     PickParams,
     Pose,
 )
+from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.hardware.camera import CameraError, Frame
 from sorter_gui.planning import GenerationStats, PlanItem, PlanProblem, PlanResult
 from sorter_gui.planning.problem import order_length

@@ -28,7 +28,8 @@ from sorter_gui.cell.sim_table import keep_world_beside
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.cli_common import integer
 from sorter_gui.config import ConfigError
-from sorter_gui.hardware.arm import Arm, ArmError, ArmRecovery, PickParams, Pose
+from sorter_gui.domain.arm import ArmError, ArmRecovery, PickParams, Pose
+from sorter_gui.hardware.arm import Arm
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 from sorter_gui.hardware.exit_guard import ExitGuard, ExitSignal, signal_name
 from sorter_gui.log import setup_logging

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from sorter_gui.calibration.mapping import PlanarMapping
-from sorter_gui.hardware.arm import PickParams, Pose
+from sorter_gui.domain.arm import PickParams, Pose
 from sorter_gui.vision.detection import DIRECTION_DEGREES, Detection
 
 Point3 = tuple[float, float, float]

@@ -19,7 +19,7 @@ from sorter_gui.config import (
     JobConfig,
     SimConfig,
 )
-from sorter_gui.hardware.arm import MoveMode, Pose
+from sorter_gui.domain.arm import MoveMode, Pose
 from sorter_gui.hardware.camera import Camera, CameraDisconnected, Frame
 
 

@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import IO
 
-from sorter_gui.hardware.arm import ArmInUse
+from sorter_gui.domain.arm import ArmInUse
 
 try:
     import fcntl

@@ -16,9 +16,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sorter_gui.catalogue import PAPER_PARTS
+from sorter_gui.domain.arm import Pose
+from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.fileio import atomic_write_bytes
-from sorter_gui.hardware.arm import Pose
 from sorter_gui.sim.camera import SimCamera
 from sorter_gui.sim.synth import PartAnnotation, synth_sample
 from sorter_gui.sim.world import SimWorld, make_scene

@@ -26,8 +26,8 @@ import threading
 import time
 from collections.abc import Callable
 
-from sorter_gui.hardware.arm import (
-    Arm,
+from sorter_gui.domain.angles import wrap_degrees
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmError,
     ArmInfo,
@@ -39,8 +39,8 @@ from sorter_gui.hardware.arm import (
     MoveMode,
     PickParams,
     Pose,
-    wrap_degrees,
 )
+from sorter_gui.hardware.arm import Arm
 from sorter_gui.sim.world import GraspResult, SimWorld
 
 _DEFAULT_PICK = PickParams()

@@ -17,7 +17,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from sorter_gui.catalogue import CatalogueError, check_part_names, describe
+from sorter_gui.domain.catalogue import CatalogueError, check_part_names, describe
 from sorter_gui.sim import component_looks, paper_looks
 from sorter_gui.sim.canvas import Canvas, Colour, PartLook
 from sorter_gui.sim.paper_looks import (

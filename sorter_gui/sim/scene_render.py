@@ -12,7 +12,7 @@ import math
 import cv2
 import numpy as np
 
-from sorter_gui.hardware.arm import GripperState, Pose
+from sorter_gui.domain.arm import GripperState, Pose
 from sorter_gui.sim.geometry import CameraGeometry
 from sorter_gui.sim.render import (
     Lighting,

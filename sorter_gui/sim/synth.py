@@ -23,7 +23,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from sorter_gui.catalogue import CatalogueError, describe
+from sorter_gui.domain.catalogue import CatalogueError, describe
 from sorter_gui.sim.geometry import CameraMount
 from sorter_gui.sim.looks import (
     WIDTH_RANGE_MM,

@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 
 from sorter_gui.calibration.mapping import PlanarMapping
-from sorter_gui.catalogue import PAPER_PARTS
-from sorter_gui.domain import DIRECTION_DEGREES
+from sorter_gui.domain.angles import DIRECTION_DEGREES, grasp_angle_error
+from sorter_gui.domain.arm import ArmLimits, GripperState, Pose
+from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.fileio import atomic_write_json
-from sorter_gui.hardware.arm import ArmLimits, GripperState, Pose, grasp_angle_error
 from sorter_gui.sim.geometry import CameraMount
 from sorter_gui.sim.looks import (
     LOOK_NAMES,

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from sorter_gui.domain import DIRECTION_DEGREES
+from sorter_gui.domain.angles import DIRECTION_DEGREES
 from sorter_gui.teach.captures import CapturedFrame, CaptureFolder
 from sorter_gui.teach.labels import ImageLabels, LabelBox, LabelStore
 from sorter_gui.vision.dataset import CocoDataset

@@ -23,7 +23,7 @@ from typing import Any
 
 import tomli_w
 
-from sorter_gui.domain import CATEGORY_RGB
+from sorter_gui.domain.catalogue import CATEGORY_RGB
 from sorter_gui.fileio import atomic_write_text
 
 RGB = tuple[int, int, int]

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from sorter_gui.domain import axial_difference
+from sorter_gui.domain.angles import axial_difference
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.detection import Detection
 from sorter_gui.vision.evaluate import MATCH_IOU, box_iou, evaluate_report

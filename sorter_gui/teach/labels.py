@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from sorter_gui.domain import direction_of_angle
+from sorter_gui.domain.angles import direction_of_angle
 from sorter_gui.vision.formats.rbox import RBox
 
 VERSION = 1

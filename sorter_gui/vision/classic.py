@@ -15,7 +15,7 @@
    angles give two orientation peaks, and each peak's pixels seed one piece.
 4. Contours → minimum-area rectangle: its long side gives the continuous angle and so the
    direction class; the axis-aligned extent of the contour is the box.
-5. Part by simple rules, one per part (:mod:`sorter_gui.vision.classic_rules`): the hue of
+5. Part by simple rules, one per part (:mod:`sorter_gui.domain.part_rules`): the hue of
    the bright, saturated body pixels that stand out most from the background and the width
    across the long axis. The paper's parts have default rules (an inductor is green or blue; a
    drum coil is about twice as wide as a Zener diode's glass or black body); other parts get
@@ -36,13 +36,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sorter_gui.vision.classic_rules import (
-    PAPER_RULES,
-    PartRule,
-    check_rules,
-    hue_inside,
-    trial_order,
-)
+from sorter_gui.domain.part_rules import PAPER_RULES, PartRule, check_rules, hue_inside, trial_order
 from sorter_gui.vision.detection import Detection, Detector, direction_of_angle
 
 log = logging.getLogger(__name__)
@@ -82,7 +76,7 @@ class ClassicParams:
 class ClassicDetector(Detector):
     """Background difference → contours → ``minAreaRect`` → colour/shape rules.
 
-    ``rules``: one :class:`~sorter_gui.vision.classic_rules.PartRule` per part, in class order
+    ``rules``: one :class:`~sorter_gui.domain.part_rules.PartRule` per part, in class order
     (``part_names``); the paper's three parts by default."""
 
     name = "classic"

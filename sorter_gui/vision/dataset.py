@@ -34,7 +34,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from sorter_gui.domain import axial_difference
+from sorter_gui.domain.angles import axial_difference
 from sorter_gui.fileio import atomic_write_bytes, atomic_write_json
 from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS, direction_of_angle
 from sorter_gui.vision.formats.rbox import RBox

@@ -17,13 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sorter_gui.catalogue import PAPER_PARTS, Catalogue
-from sorter_gui.domain import (
+from sorter_gui.domain.angles import (
     DIRECTION_DEGREES,
     NUM_DIRECTIONS,
     axial_difference,
     direction_of_angle,
 )
+from sorter_gui.domain.catalogue import PAPER_PARTS, Catalogue
 
 __all__ = [
     "CATEGORIES",

@@ -9,8 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sorter_gui.catalogue import Catalogue
-from sorter_gui.domain import FALLBACK_RGB
+from sorter_gui.domain.catalogue import FALLBACK_RGB, Catalogue
 from sorter_gui.vision.dataset import CocoDataset, write_image
 from sorter_gui.vision.detection import CATEGORIES, DIRECTION_DEGREES, Detection
 

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from sorter_gui.domain import axial_difference
+from sorter_gui.domain.angles import axial_difference
 from sorter_gui.vision.dataset import CATEGORY_IDS, CocoDataset
 from sorter_gui.vision.detection import (
     CATEGORIES,

@@ -21,7 +21,7 @@ from PySide6.QtWidgets import (
 )
 
 from sorter_gui.cell.arm_service import ArmService
-from sorter_gui.hardware.arm import GripperState, Pose
+from sorter_gui.domain.arm import GripperState, Pose
 
 
 class ArmPanel(QWidget):

@@ -25,9 +25,9 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from sorter_gui.catalogue import Catalogue
 from sorter_gui.cell.history import counts_text, duration, picks_csv, when
 from sorter_gui.cell.records import JobRecords, PickRecord, RecordsError, RoundRecord
+from sorter_gui.domain.catalogue import Catalogue
 from sorter_gui.fileio import atomic_write_text
 from sorter_gui.widgets.style import STATUS_COLORS, category_color
 

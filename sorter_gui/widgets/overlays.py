@@ -18,8 +18,8 @@ from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
 from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPainterPath, QPen
 from PySide6.QtWidgets import QGraphicsItem, QStyleOptionGraphicsItem, QWidget
 
-from sorter_gui.catalogue import PAPER_CATALOGUE, Catalogue
 from sorter_gui.cell.tasks import direction_name
+from sorter_gui.domain.catalogue import PAPER_CATALOGUE, Catalogue
 from sorter_gui.vision.detection import Detection
 from sorter_gui.widgets.label_layout import place_labels
 from sorter_gui.widgets.style import DONE_COLOR, PATH_COLOR, category_color

@@ -34,10 +34,10 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from sorter_gui.catalogue import PAPER_PARTS, CatalogueError, check_catalogue
 from sorter_gui.cell.cell_catalogue import cell_catalogue
 from sorter_gui.config import AppConfig, BinConfig, ConfigError, parse_model, resolve_paths
-from sorter_gui.hardware.arm import ArmLimits
+from sorter_gui.domain.arm import ArmLimits
+from sorter_gui.domain.catalogue import PAPER_PARTS, CatalogueError, check_catalogue
 from sorter_gui.user_config import save_config
 
 log = logging.getLogger(__name__)

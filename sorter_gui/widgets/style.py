@@ -5,8 +5,7 @@ from __future__ import annotations
 
 from PySide6.QtGui import QColor
 
-from sorter_gui.catalogue import Catalogue
-from sorter_gui.domain import CATEGORY_RGB, FALLBACK_RGB
+from sorter_gui.domain.catalogue import CATEGORY_RGB, FALLBACK_RGB, Catalogue
 
 CATEGORY_COLORS: dict[str, QColor] = {name: QColor(*rgb) for name, rgb in CATEGORY_RGB.items()}
 FALLBACK = QColor(*FALLBACK_RGB)

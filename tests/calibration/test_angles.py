@@ -14,7 +14,8 @@ from sorter_gui.calibration.angles import (
 )
 from sorter_gui.calibration.fit import fit_planar
 from sorter_gui.calibration.mapping import apply_homography
-from sorter_gui.hardware.arm import ArmLimits, Pose, axial_difference, grasp_angle_error
+from sorter_gui.domain.angles import axial_difference, grasp_angle_error
+from sorter_gui.domain.arm import ArmLimits, Pose
 from sorter_gui.vision.detection import Detection
 from sorter_gui.vision.letterbox import Letterbox
 

@@ -12,15 +12,8 @@ from sorter_gui.calibration.fit import fit_planar
 from sorter_gui.calibration.lens import calibrate_from_corners, checkerboard_object_points
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.calibration.marker import find_marker
-from sorter_gui.hardware.arm import (
-    ArmLimits,
-    GripperState,
-    MoveMode,
-    PickParams,
-    Pose,
-    axial_difference,
-    grasp_angle_error,
-)
+from sorter_gui.domain.angles import axial_difference, grasp_angle_error
+from sorter_gui.domain.arm import ArmLimits, GripperState, MoveMode, PickParams, Pose
 from sorter_gui.sim import CameraMount, SimArm, SimCamera, SimWorld, make_scene
 from sorter_gui.sim.scene_render import TOOL_MARKER_RADIUS_MM
 

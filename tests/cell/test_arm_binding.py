@@ -27,7 +27,7 @@ from sorter_gui.config import (
     ConfigError,
     save_toml,
 )
-from sorter_gui.hardware.arm import ArmIdentityError
+from sorter_gui.domain.arm import ArmIdentityError
 from sorter_gui.hardware.dobot import DobotEmulator
 from sorter_gui.hardware.dobot import link as dobot_link
 from sorter_gui.sim.arm import SIM_SERIAL

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from sorter_gui.cell.arm_service import ArmService
-from sorter_gui.hardware.arm import ArmRecovery, MoveMode, Pose
+from sorter_gui.domain.arm import ArmRecovery, MoveMode, Pose
 from sorter_gui.sim import SimArm
 
 POLL_S = 0.05

@@ -317,8 +317,8 @@ def test_a_deployed_model_with_a_new_part_sorts_it(tmp_path: Path, qapp) -> None
     table sorts the new part into its bin."""
     import torch
 
-    from sorter_gui.catalogue import PAPER_PARTS
     from sorter_gui.cell.services import make_services
+    from sorter_gui.domain.catalogue import PAPER_PARTS
     from sorter_gui.teach import deploy as dp
     from sorter_gui.teach.catalogue import TeachCatalogue
     from sorter_gui.teach.models import model_parts

@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from sorter_gui.catalogue import PAPER_PARTS
 from sorter_gui.cell.backends import build_cell, make_detector
 from sorter_gui.cell.services import make_services
 from sorter_gui.config import ConfigError, load_app_config
+from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.sim.world import DEFAULT_BINS
 from sorter_gui.vision.classic import ClassicDetector
 from sorter_gui.vision.diffddet.checkpoint import save_checkpoint

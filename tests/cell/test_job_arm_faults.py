@@ -10,7 +10,7 @@ from sorter_gui.cell.job import JobEvents, JobState, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.testing import job_budget_s, pick_seconds
-from sorter_gui.hardware.arm import GripperState
+from sorter_gui.domain.arm import GripperState
 
 
 class Watcher(JobEvents):

@@ -22,7 +22,7 @@ from sorter_gui.cell.testing import (
     pick_seconds,
     records_locked,
 )
-from sorter_gui.hardware.arm import PickParams, Pose
+from sorter_gui.domain.arm import PickParams, Pose
 
 
 class Watch(JobEvents):

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from sorter_gui.catalogue import PAPER_PARTS
 from sorter_gui.cell.records import PickRecord
 from sorter_gui.cell.resume import pending_attempts, settle_pending
 from sorter_gui.cell.tasks import PickTask
+from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.vision.detection import Detection
 
 

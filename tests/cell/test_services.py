@@ -18,7 +18,7 @@ from sorter_gui.cell.detector_service import DetectorService
 from sorter_gui.cell.planner_service import PlannerService
 from sorter_gui.cell.testing import pick_seconds
 from sorter_gui.config import PlannerConfig
-from sorter_gui.hardware.arm import ArmError, ArmStopped, GripperState, PickParams, Pose
+from sorter_gui.domain.arm import ArmError, ArmStopped, GripperState, PickParams, Pose
 from sorter_gui.planning import PlanItem, PlanProblem
 from sorter_gui.vision.detection import Detector
 

@@ -9,7 +9,8 @@ import pytest
 
 from sorter_gui.cell.records import JobRecords, RecordsError
 from sorter_gui.cell.sim_table import keep_world_beside, world_path
-from sorter_gui.hardware.arm import GripperState, Pose, gripper_r_for_part
+from sorter_gui.domain.angles import gripper_r_for_part
+from sorter_gui.domain.arm import GripperState, Pose
 from sorter_gui.sim import SimArm, SimWorld, make_scene
 from sorter_gui.sim.world import PARKED_TOOL
 

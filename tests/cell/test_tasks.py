@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from sorter_gui.calibration.mapping import PlanarMapping
-from sorter_gui.catalogue import PAPER_PARTS
 from sorter_gui.cell.tasks import remaining_near, tasks_from_detections
+from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.vision.detection import Detection
 
 BINS = {

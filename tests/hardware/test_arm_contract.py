@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import pytest
 from dobot_fixtures import make_client, wait_until
 
-from sorter_gui.hardware.arm import (
-    Arm,
+from sorter_gui.domain.angles import grasp_angle_error
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmIdentityError,
     ArmInfo,
@@ -24,8 +24,8 @@ from sorter_gui.hardware.arm import (
     MoveMode,
     PickParams,
     Pose,
-    grasp_angle_error,
 )
+from sorter_gui.hardware.arm import Arm
 from sorter_gui.hardware.dobot import DobotEmulator
 
 TIME_SCALE = 0.05

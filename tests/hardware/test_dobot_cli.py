@@ -14,7 +14,7 @@ import dobot_fixtures
 import pytest
 from dobot_fixtures import TIME_SCALE, SilentPort
 
-from sorter_gui.hardware.arm import ArmLimits, GripperState, Pose
+from sorter_gui.domain.arm import ArmLimits, GripperState, Pose
 from sorter_gui.hardware.dobot import DobotEmulator, DobotMagician, cli
 from sorter_gui.hardware.dobot import protocol as p
 

@@ -13,7 +13,7 @@ import pytest
 from dobot_fixtures import TIME_SCALE, SilentPort, make_client, wait_until
 from serial.tools import list_ports
 
-from sorter_gui.hardware.arm import (
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmError,
     ArmLimitError,

@@ -9,7 +9,7 @@ import pytest
 import serial
 from dobot_fixtures import TIME_SCALE, wait_until
 
-from sorter_gui.hardware.arm import GripperState, Pose
+from sorter_gui.domain.arm import GripperState, Pose
 from sorter_gui.hardware.dobot import DobotEmulator, Faults
 from sorter_gui.hardware.dobot import protocol as p
 

@@ -8,7 +8,7 @@ import time
 import pytest
 from dobot_fixtures import make_client
 
-from sorter_gui.hardware.arm import GripperState, MoveMode, PickParams, Pose
+from sorter_gui.domain.arm import GripperState, MoveMode, PickParams, Pose
 from sorter_gui.hardware.dobot import DobotEmulator, Faults
 from sorter_gui.hardware.dobot import protocol as p
 

@@ -12,7 +12,7 @@ import dobot_fixtures
 import pytest
 from dobot_fixtures import TIME_SCALE, make_client, wait_until
 
-from sorter_gui.hardware.arm import (
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmIdentityError,
     ArmLinkError,

@@ -16,7 +16,7 @@ import pytest
 import serial
 from dobot_fixtures import TIME_SCALE, make_client, wait_until
 
-from sorter_gui.hardware.arm import (
+from sorter_gui.domain.arm import (
     ArmIdentityError,
     ArmInfo,
     ArmInUse,

@@ -8,7 +8,8 @@ import time
 
 import pytest
 
-from sorter_gui.hardware.arm import (
+from sorter_gui.domain.angles import gripper_r_for_part
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmError,
     ArmIdentityError,
@@ -19,7 +20,6 @@ from sorter_gui.hardware.arm import (
     MoveMode,
     PickParams,
     Pose,
-    gripper_r_for_part,
 )
 from sorter_gui.sim import SimArm, SimCamera, SimPart, SimWorld, make_scene
 from sorter_gui.sim.arm import SIM_SERIAL

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sorter_gui.hardware.arm import Pose
+from sorter_gui.domain.arm import Pose
 from sorter_gui.hardware.camera import CameraError
 from sorter_gui.sim import CameraMount, SimCamera, SimWorld, make_scene
 

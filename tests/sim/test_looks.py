@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from sorter_gui.catalogue import CatalogueError
+from sorter_gui.domain.catalogue import CatalogueError
 from sorter_gui.sim.looks import (
     check_renderable,
     random_look,

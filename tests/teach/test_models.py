@@ -6,10 +6,10 @@ import pytest
 import torch
 
 from sorter_gui import shipped
-from sorter_gui.catalogue import PAPER_PARTS
+from sorter_gui.domain.catalogue import PAPER_PARTS
+from sorter_gui.domain.part_rules import PartRule
 from sorter_gui.teach.models import detector_parts, model_parts, recorded_validation
 from sorter_gui.vision.classic import ClassicDetector
-from sorter_gui.vision.classic_rules import PartRule
 from sorter_gui.vision.diffddet import CheckpointError, load_detector
 from sorter_gui.vision.diffddet.checkpoint import save_checkpoint
 from sorter_gui.vision.diffddet.config import ModelConfig

@@ -11,7 +11,7 @@ import pytest
 import torch
 from test_vision_letterbox import bar_frame, measured_angle
 
-from sorter_gui.domain import axial_difference
+from sorter_gui.domain.angles import axial_difference
 from sorter_gui.vision.angle_refiner import AngleRefiner, RefinerConfig, crop_parts
 from sorter_gui.vision.angle_refiner_train import (
     end_to_end_errors,

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sorter_gui.domain import axial_difference
+from sorter_gui.domain.angles import axial_difference
 from sorter_gui.vision.letterbox import Letterbox, letterbox_for
 
 FRAMES = {"4:3": (1024, 768), "5:4": (1280, 1024), "16:9": (1280, 720), "tall": (720, 1280)}

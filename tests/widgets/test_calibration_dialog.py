@@ -14,7 +14,7 @@ from PySide6.QtWidgets import QApplication
 from sorter_gui.calibration.lens import LensModel, save_lens
 from sorter_gui.calibration.store import CameraIdentity, load_calibration
 from sorter_gui.cell.calibration_session import CalibrationSession
-from sorter_gui.hardware.arm import Pose
+from sorter_gui.domain.arm import Pose
 from sorter_gui.widgets.calibration_dialog import ARROW_GAIN, CalibrationDialog
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sorter_gui.domain import CATEGORY_RGB
+from sorter_gui.domain.catalogue import CATEGORY_RGB
 from sorter_gui.vision import draw
 from sorter_gui.vision.detection import CATEGORIES
 from sorter_gui.widgets import style
@@ -23,7 +23,7 @@ def test_categories_have_distinct_colours() -> None:
 def test_colours_and_names_come_from_the_cells_catalogue(qapp):
     from PySide6.QtGui import QColor
 
-    from sorter_gui.catalogue import Catalogue
+    from sorter_gui.domain.catalogue import Catalogue
     from sorter_gui.widgets.overlays import DetectionLayer
 
     cat = Catalogue.of(["led", "drcode"], {"led": (1, 2, 3)})

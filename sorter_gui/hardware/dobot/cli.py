@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 from sorter_gui import cli_common, paths
 from sorter_gui.cli_common import finite, integer, number, positive, probability
-from sorter_gui.hardware.arm import (
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmError,
     ArmInUse,

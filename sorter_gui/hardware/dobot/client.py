@@ -18,8 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from sorter_gui.hardware.arm import (
-    Arm,
+from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmError,
     ArmIdentityError,
@@ -32,6 +31,7 @@ from sorter_gui.hardware.arm import (
     PickParams,
     Pose,
 )
+from sorter_gui.hardware.arm import Arm
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.dobot.command_queue import CommandQueue
 from sorter_gui.hardware.dobot.link import NoReply, SerialLink, auto_detect_port

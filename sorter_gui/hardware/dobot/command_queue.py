@@ -33,7 +33,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sorter_gui.hardware.arm import ArmAlarm, ArmError, ArmLinkError, ArmStopped
+from sorter_gui.domain.arm import ArmAlarm, ArmError, ArmLinkError, ArmStopped
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.dobot.link import NoReply, SerialLink
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Literal
 
-from sorter_gui.hardware.arm import ArmLimits, GripperState, Pose
+from sorter_gui.domain.arm import ArmLimits, GripperState, Pose
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.dobot.firmware import DEFAULT_HOME, DEFAULT_LIMITS, Executed, Firmware
 from sorter_gui.hardware.dobot.motion import MotionParams

@@ -16,7 +16,8 @@ import time
 from collections import deque
 from dataclasses import dataclass, field, replace
 
-from sorter_gui.hardware.arm import ArmLimits, GripperState, MoveMode, Pose, wrap_degrees
+from sorter_gui.domain.angles import wrap_degrees
+from sorter_gui.domain.arm import ArmLimits, GripperState, MoveMode, Pose
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.dobot.motion import MotionParams, interpolate, motion_time_s, waypoints
 

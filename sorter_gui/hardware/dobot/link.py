@@ -29,7 +29,7 @@ from collections.abc import Callable
 import serial
 from serial.tools import list_ports
 
-from sorter_gui.hardware.arm import ArmError, ArmInUse, ArmLinkError, ArmStopped
+from sorter_gui.domain.arm import ArmError, ArmInUse, ArmLinkError, ArmStopped
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.port_lock import PortLock
 

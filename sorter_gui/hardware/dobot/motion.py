@@ -12,7 +12,8 @@ import itertools
 import math
 from dataclasses import dataclass
 
-from sorter_gui.hardware.arm import MoveMode, Pose, wrap_degrees
+from sorter_gui.domain.angles import wrap_degrees
+from sorter_gui.domain.arm import MoveMode, Pose
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,9 @@ from typing import Any
 
 import torch
 
-from sorter_gui.catalogue import PAPER_PARTS, Catalogue, CatalogueError, check_part_names
 from sorter_gui.config import ConfigError, parse_model
-from sorter_gui.domain import NUM_DIRECTIONS
+from sorter_gui.domain.angles import NUM_DIRECTIONS
+from sorter_gui.domain.catalogue import PAPER_PARTS, Catalogue, CatalogueError, check_part_names
 from sorter_gui.fileio import atomic_write_bytes
 from sorter_gui.vision.angle_refiner import FORMAT as REFINER_FORMAT
 from sorter_gui.vision.angle_refiner import AngleRefiner, RefinerConfig

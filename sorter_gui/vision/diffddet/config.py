@@ -15,9 +15,9 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from sorter_gui.catalogue import PAPER_PARTS, CatalogueError, check_part_names
 from sorter_gui.config import StrictModel, load_toml
-from sorter_gui.domain import NUM_DIRECTIONS
+from sorter_gui.domain.angles import NUM_DIRECTIONS
+from sorter_gui.domain.catalogue import PAPER_PARTS, CatalogueError, check_part_names
 
 DirectionLoss = Literal["sfcl", "sfcl-eq8", "focal"]
 LabelMode = Literal["directional", "combined"]

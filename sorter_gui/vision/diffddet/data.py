@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from sorter_gui.catalogue import CatalogueError, describe
+from sorter_gui.domain.catalogue import CatalogueError, describe
 from sorter_gui.vision.augment import Augmenter
 from sorter_gui.vision.dataset import CocoDataset, Sample
 from sorter_gui.vision.diffddet.model import PIXEL_MEAN_BGR, Target

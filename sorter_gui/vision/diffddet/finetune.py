@@ -16,7 +16,7 @@ from typing import Any
 
 import torch
 
-from sorter_gui.domain import NUM_DIRECTIONS
+from sorter_gui.domain.angles import NUM_DIRECTIONS
 from sorter_gui.vision.diffddet.checkpoint import model_config_of, read_checkpoint
 from sorter_gui.vision.diffddet.config import LabelMode, ModelConfig
 

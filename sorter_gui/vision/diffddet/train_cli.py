@@ -23,9 +23,9 @@ import torch
 import torch.distributed as dist
 
 from sorter_gui import cli_common, paths, shipped
-from sorter_gui.catalogue import CatalogueError
 from sorter_gui.cli_common import integer, positive
 from sorter_gui.config import ConfigError
+from sorter_gui.domain.catalogue import CatalogueError
 from sorter_gui.vision.dataset import CocoDataset, DatasetError
 from sorter_gui.vision.diffddet.checkpoint import CheckpointError, read_checkpoint
 from sorter_gui.vision.diffddet.config import RunConfig, TrainConfig, load_run_config

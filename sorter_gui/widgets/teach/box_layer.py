@@ -20,7 +20,7 @@ from PySide6.QtWidgets import (
     QGraphicsSimpleTextItem,
 )
 
-from sorter_gui.domain import direction_of_angle
+from sorter_gui.domain.angles import direction_of_angle
 from sorter_gui.teach.labels import LabelBox
 from sorter_gui.vision.formats.rbox import RBox
 

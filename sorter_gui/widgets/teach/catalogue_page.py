@@ -28,7 +28,7 @@ from PySide6.QtWidgets import (
 )
 
 from sorter_gui.cell.services import CellServices
-from sorter_gui.hardware.arm import ArmLimits, Pose
+from sorter_gui.domain.arm import ArmLimits, Pose
 from sorter_gui.teach.catalogue import TeachCatalogue
 from sorter_gui.widgets.modeless import show_modeless
 from sorter_gui.widgets.teach.catalogue_model import CatalogueModel

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from sorter_gui.catalogue import PAPER_PARTS, CatalogueError, check_catalogue
+from sorter_gui.domain.catalogue import PAPER_PARTS, CatalogueError, check_catalogue
 from sorter_gui.shipped import model_file
 from sorter_gui.vision.diffddet import CheckpointError, load_detector, read_catalogue
 from sorter_gui.vision.diffddet.checkpoint import read_checkpoint, save_checkpoint

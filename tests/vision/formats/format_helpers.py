@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sorter_gui.domain import axial_difference, direction_of_angle
+from sorter_gui.domain.angles import axial_difference, direction_of_angle
 from sorter_gui.vision import dataset_cli
 from sorter_gui.vision.dataset import CocoDataset
 

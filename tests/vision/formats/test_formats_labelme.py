@@ -20,7 +20,7 @@ from format_helpers import (
     write_photo,
 )
 
-from sorter_gui.domain import axial_difference
+from sorter_gui.domain.angles import axial_difference
 from sorter_gui.vision import dataset_cli
 from sorter_gui.vision.formats.detect import detect_format
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from format_helpers import assert_same_labels, import_ok
 
-from sorter_gui.domain import axial_difference
+from sorter_gui.domain.angles import axial_difference
 from sorter_gui.vision import dataset_cli
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.synth_dataset import write_synth_dataset

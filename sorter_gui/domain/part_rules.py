@@ -20,7 +20,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sorter_gui.catalogue import CatalogueError, check_part_names
+from sorter_gui.domain.catalogue import CatalogueError, check_part_names
 
 HUE_MAX = 179  # OpenCV's 8-bit hue
 

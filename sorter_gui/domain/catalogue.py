@@ -7,8 +7,8 @@ three parts (:data:`PAPER_PARTS`) are only the default: of the simulated cell, o
 without a ``categories`` list, and of a checkpoint written before checkpoints carried their
 catalogue.
 
-Colours: a part's own colour when given, else the table in :mod:`sorter_gui.domain` for the
-paper's parts, else the next unused colour of :data:`PALETTE_RGB`.
+Colours: a part's own colour when given, else :data:`CATEGORY_RGB` for the paper's parts, else
+the next unused colour of :data:`PALETTE_RGB`.
 
     cat = Catalogue.of(["resistor", "led"])
     cat.names, cat.index("led"), cat.rgb(1), cat.label(1, 2)   # ..., 1, (r, g, b), "led2"
@@ -20,9 +20,17 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
-from sorter_gui.domain import CATEGORY_RGB, FALLBACK_RGB
-
 RGB = tuple[int, int, int]
+
+#: Display colour of each part category, RGB 0..255: the window's overlays, plot and tables
+#: and the CLI's overlay images all read this one table.
+CATEGORY_RGB: dict[str, RGB] = {
+    "stabilivolt": (255, 140, 0),  # orange
+    "drcode": (0, 200, 255),  # cyan
+    "inductance": (230, 60, 230),  # magenta
+}
+#: A category the table does not know (a part added to a catalogue without a colour)
+FALLBACK_RGB: RGB = (255, 255, 0)
 
 #: The paper's parts, in its class order.
 PAPER_PARTS: tuple[str, ...] = ("stabilivolt", "drcode", "inductance")
@@ -192,6 +200,8 @@ def check_catalogue(
 
 
 __all__ = [
+    "CATEGORY_RGB",
+    "FALLBACK_RGB",
     "PALETTE_RGB",
     "PAPER_CATALOGUE",
     "PAPER_PARTS",
