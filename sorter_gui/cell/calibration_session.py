@@ -2,14 +2,16 @@
 
 :class:`CalibrationSession` lives in the GUI thread and is what the calibration dialog talks to.
 Everything that blocks (arm moves through :class:`ArmService`, waiting for a fresh camera frame
-from :class:`CameraService`, marker detection, the fit) runs in one worker thread, in order;
-results come back as signals. A point pair is a pixel (clicked, or the detected marker) and the
-arm's tool position at that moment. The arm is driven as an operator would drive it, so arm
-control has to be enabled, and the emergency stop drops whatever the session queued.
+from :class:`CameraService`, marker detection, the fit) runs in one worker thread, in order
+(:mod:`sorter_gui.cell.calibration_steps`); results come back as signals. A point pair is a
+pixel (clicked, or the detected marker) and the arm's tool position at that moment. The arm is
+driven as an operator would drive it, so arm control has to be enabled, and the emergency stop
+drops whatever the session queued. The session never touches the rest of the cell:
+:mod:`sorter_gui.cell.calibration_apply` builds one for a running cell and applies its mapping.
 
 Typical use (the dialog does this)::
 
-    session = CalibrationSession.for_cell(services)   # or CalibrationSession(camera, arm, ...)
+    session = session_for_cell(services)  # calibration_apply; or CalibrationSession(camera, arm)
     session.visit_grid(3, 3)     # the arm visits 9 places, the marker is found in each frame
     session.add_click(u, v)      # or: pair a clicked pixel with where the arm is now
     session.test_pixel(u, v)     # test mode: move the arm above a pixel through the fit
@@ -18,29 +20,19 @@ Typical use (the dialog does this)::
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import threading
-import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal, Slot
 
-from sorter_gui.calibration.fit import (
-    DEFAULT_RANSAC_THRESHOLD_MM,
-    MIN_POINTS,
-    CalibrationError,
-    PlanarFit,
-    fit_planar,
-)
+from sorter_gui.calibration.fit import DEFAULT_RANSAC_THRESHOLD_MM, MIN_POINTS, PlanarFit
 from sorter_gui.calibration.lens import LensCalibrationError, LensModel, load_lens
-from sorter_gui.calibration.mapping import PlanarMapping
-from sorter_gui.calibration.marker import MarkerHit, find_marker
+from sorter_gui.calibration.marker import MarkerHit
 from sorter_gui.calibration.store import (
     ArmIdentity,
     CalibrationFileError,
@@ -50,11 +42,10 @@ from sorter_gui.calibration.store import (
     save_calibration,
 )
 from sorter_gui.cell.arm_service import ArmService
-from sorter_gui.cell.backends import setup_identity
+from sorter_gui.cell.calibration_steps import CalibrationWorker, MoveCheck, PointPair, reachable
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.threads import start_worker, stop_thread
-from sorter_gui.domain.arm import ArmError, ArmLimits, MoveMode, Pose
-from sorter_gui.hardware.camera import Frame
+from sorter_gui.domain.arm import ArmLimits, Pose
 
 log = logging.getLogger(__name__)
 
@@ -62,161 +53,6 @@ log = logging.getLogger(__name__)
 # inside a DOBOT Magician's reach, where a camera over the table normally looks.
 DEFAULT_GRID_REGION_MM = (170.0, -70.0, 275.0, 70.0)
 SAME_PLACE_MM = 0.5  # a new point this close to an old one is the same place again
-
-
-@dataclass(frozen=True)
-class PointPair:
-    """One calibration point: a pixel and the arm's tool position (mm) seen there."""
-
-    pixel: tuple[float, float]
-    arm: tuple[float, float]
-    source: str = "click"  # "click", "marker" or "file"
-    marker_score: float | None = None
-
-
-@dataclass(frozen=True)
-class MoveCheck:
-    """Test mode: where the arm went for a clicked pixel, and where the marker was then seen."""
-
-    pixel: tuple[float, float]
-    target: Pose
-    seen: tuple[float, float] | None  # the marker's pixel after the move, when visible
-    error_px: float | None
-    error_mm: float | None
-
-
-class CalibrationWorker(QObject):
-    """Runs in the session's thread: blocking arm calls, frame waits, detection, fitting."""
-
-    pair_ready = Signal(object)  # PointPair
-    fit_done = Signal(object, int)  # PlanarFit, generation
-    fit_failed = Signal(str, int)
-    marker_seen = Signal(object)  # MarkerHit | None
-    test_done = Signal(object)  # MoveCheck
-    progress = Signal(int, int)  # done, total
-    message = Signal(str)
-    failed = Signal(str)
-    busy = Signal(bool)
-
-    def __init__(self, session: CalibrationSession) -> None:
-        super().__init__()
-        self._s = session
-
-    # --- helpers (worker thread) ------------------------------------------------------
-    def _arm(self, fn: Callable[[Any], Any], label: str, operator: bool = True) -> Any:
-        return self._s.arm.call(fn, label, operator=operator).result(self._s.arm_timeout_s)
-
-    def _pose(self) -> Pose:
-        return self._arm(lambda arm: arm.pose(), "read arm pose", operator=False)
-
-    def _fresh_frame(self) -> Frame:
-        """A frame whose exposure began after now (+ settle time): the one after the first
-        frame delivered from then on."""
-        after = time.monotonic() + self._s.settle_s
-        first = self._s.camera.capture_after(after, self._s.frame_timeout_s)
-        return self._s.camera.capture_after(first.timestamp_s + 1e-6, self._s.frame_timeout_s)
-
-    def _detect(self) -> MarkerHit | None:
-        frame = self._fresh_frame()
-        hit = find_marker(frame.image, self._s.marker_radius_px)
-        self.marker_seen.emit(hit)
-        return hit
-
-    def _marker(self, visible: bool) -> None:
-        if self._s.show_marker is not None:
-            self._s.show_marker(visible)
-
-    def _guard(self, label: str, fn: Callable[[], None]) -> None:
-        self.busy.emit(True)
-        try:
-            fn()
-        except (ArmError, TimeoutError, RuntimeError, CalibrationError, ValueError) as exc:
-            self.failed.emit(f"{label}: {exc}")
-        finally:
-            self.busy.emit(False)
-
-    # --- slots ------------------------------------------------------------------------
-    @Slot()
-    def capture(self) -> None:
-        """Pair the marker seen now with the arm's position now."""
-
-        def run() -> None:
-            self._marker(True)
-            pose = self._pose()
-            hit = self._detect()
-            if hit is None:
-                self.message.emit("no marker visible in the frame: click the tool tip instead")
-                return
-            self.pair_ready.emit(PointPair((hit.u, hit.v), (pose.x, pose.y), "marker", hit.score))
-
-        self._guard("capture", run)
-
-    @Slot(float, float)
-    def pair_click(self, u: float, v: float) -> None:
-        def run() -> None:
-            pose = self._pose()
-            self.pair_ready.emit(PointPair((u, v), (pose.x, pose.y), "click"))
-
-        self._guard("add point", run)
-
-    @Slot(object)
-    def visit(self, targets: Sequence[Pose]) -> None:
-        """Move to each target, wait for a fresh frame, find the marker, pair it."""
-
-        def run() -> None:
-            self._marker(True)
-            found = 0
-            self.progress.emit(0, len(targets))
-            for i, target in enumerate(targets):
-                # an e-stop between two moves is an error like one during a move
-                if self._s.arm.estopped:
-                    raise ArmError(f"emergency stop after {i} of {len(targets)} points")
-                if self._s.cancel_requested():
-                    self.message.emit(f"grid cancelled after {i} of {len(targets)} points")
-                    return
-                self._arm(lambda arm, t=target: arm.move_to(t, MoveMode.JUMP), "grid move")
-                pose = self._pose()
-                hit = self._detect()
-                if hit is None:
-                    self.message.emit(
-                        f"point {i + 1}: no marker seen at ({pose.x:.1f}, {pose.y:.1f}) mm"
-                    )
-                else:
-                    found += 1
-                    pair = PointPair((hit.u, hit.v), (pose.x, pose.y), "marker", hit.score)
-                    self.pair_ready.emit(pair)
-                self.progress.emit(i + 1, len(targets))
-            self.message.emit(f"grid done: marker found at {found} of {len(targets)} points")
-
-        self._guard("grid", run)
-
-    @Slot(object, int)
-    def fit(self, request: dict[str, Any], generation: int) -> None:
-        try:
-            result = fit_planar(**request)
-        except CalibrationError as exc:
-            self.fit_failed.emit(str(exc), generation)
-            return
-        self.fit_done.emit(result, generation)
-
-    @Slot(object)
-    def test(self, request: tuple[tuple[float, float], Pose, PlanarMapping]) -> None:
-        (u, v), target, mapping = request
-
-        def run() -> None:
-            self._marker(True)
-            self._arm(lambda arm: arm.move_to(target, MoveMode.JUMP), "test move")
-            hit = self._detect()
-            seen = None if hit is None else (hit.u, hit.v)
-            err_px = err_mm = None
-            if hit is not None:
-                # How far from the clicked place the tool ended, as the camera sees it.
-                err_px = math.hypot(hit.u - u, hit.v - v)
-                a, b = mapping.pixel_to_table([[u, v], [hit.u, hit.v]])
-                err_mm = float(math.hypot(*(b - a)))
-            self.test_done.emit(MoveCheck((u, v), target, seen, err_px, err_mm))
-
-        self._guard("test move", run)
 
 
 class CalibrationSession(QObject):
@@ -293,56 +129,8 @@ class CalibrationSession(QObject):
         self._worker: CalibrationWorker | None = None
         self._thread: QThread | None = None
 
-    @classmethod
-    def for_cell(cls, services: Any, parent: QObject | None = None) -> CalibrationSession:
-        """A session for a running cell (:class:`sorter_gui.cell.services.CellServices`):
-        identities from the config and camera, the sim's marker switch and marker size, and
-        "use for sorting" hands the mapping to the sorting job."""
-        parts = services.parts
-        config = parts.config
-        camera_id, arm_id = setup_identity(config, parts.camera, parts.arm)
-        world = parts.world
-        show = None
-        radius = None
-        if world is not None and hasattr(world, "tool_marker_visible"):
-
-            def show(visible: bool) -> None:
-                world.tool_marker_visible = visible
-
-            geometry = getattr(parts.camera, "geometry", None)
-            if geometry is not None:
-                from sorter_gui.sim.scene_render import TOOL_MARKER_RADIUS_MM
-
-                radius = TOOL_MARKER_RADIUS_MM * geometry.scale_px_per_mm
-        session = cls(
-            services.camera,
-            services.arm,
-            camera_identity=camera_id,
-            arm_identity=arm_id,
-            show_marker=show,
-            marker_radius_px=radius,
-            gripper_offset_deg=config.calibration.angle_offset_deg,
-            limits=parts.arm.limits,
-            touch_z_mm=config.arm.table_z_mm + 5.0,
-            hover_z_mm=config.arm.approach_z_mm,
-            settle_s=0.0 if config.camera.backend == "sim" else 0.3,
-            parent=parent,
-        )
-
-        def use(mapping: PlanarMapping) -> None:
-            if services.job.running:
-                session.error.emit(
-                    "a sorting job is running: the new calibration applies to the next one"
-                )
-            parts.mapping = mapping
-            services.job.settings = dataclasses.replace(services.job.settings, mapping=mapping)
-            log.info("the sorting job now uses the new calibration")
-
-        session.mapping_ready.connect(use)
-        return session
-
     # --- thread -----------------------------------------------------------------------
-    def start(self) -> None:
+    def _start(self) -> None:
         if self._thread is not None:
             return
         worker = CalibrationWorker(self)
@@ -439,7 +227,7 @@ class CalibrationSession(QObject):
             xx, yy = np.meshgrid(np.linspace(x0, x1, cols), np.linspace(y0, y1, rows))
             xy = np.column_stack([xx.ravel(), yy.ravel()])
         poses = [Pose(float(x), float(y), self.touch_z_mm, 0.0) for x, y in xy]
-        return [self.limits.fit_rotation(p) for p in poses if _reachable(self.limits, p)]
+        return [self.limits.fit_rotation(p) for p in poses if reachable(self.limits, p)]
 
     def visit_grid(self, cols: int = 3, rows: int = 3) -> None:
         try:
@@ -496,7 +284,7 @@ class CalibrationSession(QObject):
             self.fit_error.emit(self.fit_problem)
             self.fit_changed.emit(None)
             return
-        self.start()
+        self._start()
         request = {
             "pixels": np.array([p.pixel for p in self.points]),
             "arm": np.array([p.arm for p in self.points]),
@@ -534,7 +322,7 @@ class CalibrationSession(QObject):
             return
         x, y = self.fit.mapping.pixel_to_table([[u, v]])[0]
         target = Pose(float(x), float(y), self.hover_z_mm, 0.0)
-        if not _reachable(self.limits, target):
+        if not reachable(self.limits, target):
             self.error.emit(
                 f"pixel ({u:.0f}, {v:.0f}) is at ({x:.1f}, {y:.1f}) mm: out of reach "
                 f"({self.limits.violation(target)})"
@@ -622,7 +410,7 @@ class CalibrationSession(QObject):
     # --- worker results (GUI thread) --------------------------------------------------
     def _begin(self) -> None:
         self._cancel.clear()
-        self.start()
+        self._start()
 
     def _arm_refusal(self, what: str) -> str | None:
         """Why the arm cannot be driven now (checked here, before anything is queued)."""
@@ -686,10 +474,3 @@ class CalibrationSession(QObject):
         if busy != self.busy:
             self.busy = busy
             self.busy_changed.emit(busy)
-
-
-def _reachable(limits: ArmLimits, pose: Pose) -> bool:
-    try:
-        return limits.violation(limits.fit_rotation(pose)) is None
-    except ArmError:
-        return False

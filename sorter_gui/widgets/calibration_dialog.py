@@ -4,7 +4,8 @@
 
 ``session_or_services`` is a :class:`~sorter_gui.cell.calibration_session.CalibrationSession`,
 or the running cell's ``CellServices`` (the dialog then makes the session with
-``CalibrationSession.for_cell`` and closes it when the dialog closes). Non-modal; ``open()`` it.
+``calibration_apply.session_for_cell`` and closes it when the dialog closes). Non-modal;
+``open()`` it.
 
 Workflow: jog the arm (or press "Visit grid" to let it visit a 3 x 3 grid) and, for each place,
 press "Capture marker" (the marker at the tool tip is found automatically) or click the tool tip
@@ -49,7 +50,9 @@ from PySide6.QtWidgets import (
 from sorter_gui import paths
 from sorter_gui.calibration.fit import MODELS, PlanarFit
 from sorter_gui.calibration.marker import MarkerHit
-from sorter_gui.cell.calibration_session import CalibrationSession, MoveCheck
+from sorter_gui.cell.calibration_apply import session_for_cell
+from sorter_gui.cell.calibration_session import CalibrationSession
+from sorter_gui.cell.calibration_steps import MoveCheck
 from sorter_gui.widgets.live_view import LiveView
 
 ARROW_GAIN = 20.0  # residual arrows are drawn this many times longer than the residual
@@ -195,7 +198,7 @@ class CalibrationDialog(QDialog):
             self.session = session_or_services
             self._owns_session = False
         else:
-            self.session = CalibrationSession.for_cell(session_or_services, self)
+            self.session = session_for_cell(session_or_services, self)
             self._owns_session = True
         self.last_message = ""
         self.last_error = ""
