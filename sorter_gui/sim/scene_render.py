@@ -25,8 +25,9 @@ from sorter_gui.sim.render import (
     make_sprite,
     part_affine,
 )
+from sorter_gui.sim.scene import SimPart
 from sorter_gui.sim.synth import PartAnnotation
-from sorter_gui.sim.world import SimPart, WorldSnapshot
+from sorter_gui.sim.world import WorldSnapshot
 from sorter_gui.vision.detection import direction_of_angle
 
 TOOL_MARKER_RADIUS_MM = 5.5

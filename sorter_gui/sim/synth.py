@@ -45,7 +45,7 @@ from sorter_gui.sim.render import (
     part_affine,
     visible_masks,
 )
-from sorter_gui.sim.world import check_angle_mode, draw_image_angle
+from sorter_gui.sim.scene import check_angle_mode, draw_image_angle
 from sorter_gui.vision.detection import CATEGORIES, direction_of_angle
 
 

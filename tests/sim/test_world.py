@@ -8,7 +8,7 @@ import pytest
 
 from sorter_gui.domain.arm import ArmLimits, Pose
 from sorter_gui.sim import SimCamera, SimWorld, make_scene
-from sorter_gui.sim.world import rectangles_overlap
+from sorter_gui.sim.scene import rectangles_overlap
 from sorter_gui.vision.detection import CATEGORIES
 
 
