@@ -33,7 +33,8 @@ from sorter_gui.domain.arm import (
     Pose,
 )
 from sorter_gui.hardware.dobot import protocol as p
-from sorter_gui.hardware.dobot.client import FORCE_STOP_AND_CLEAR, DobotMagician
+from sorter_gui.hardware.dobot.client import DobotMagician
+from sorter_gui.hardware.dobot.connection import FORCE_STOP_AND_CLEAR
 from sorter_gui.hardware.dobot.emulator import DobotEmulator, Faults
 from sorter_gui.hardware.dobot.link import estop_from_outside
 from sorter_gui.hardware.exit_guard import ExitGuard, ExitSignal, run_guarded
