@@ -14,12 +14,9 @@ Faults are part of the normal flow rather than exceptions that end the session:
 
 from __future__ import annotations
 
-import atexit
 import logging
-import signal
 import threading
 import time
-import weakref
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,6 +28,7 @@ from sorter_gui.hardware.basler import features
 from sorter_gui.hardware.basler.devices import create_instant_camera, open_error
 from sorter_gui.hardware.basler.persistence import load_pfs, save_pfs
 from sorter_gui.hardware.basler.pixels import ResultConverter
+from sorter_gui.hardware.basler.pylon_hooks import RemovalHandler, check_sigalrm, open_cameras
 from sorter_gui.hardware.basler.settings import BaslerSettings, save_settings
 from sorter_gui.hardware.camera import Camera, CameraDisconnected, CameraError, Frame
 
@@ -53,49 +51,6 @@ class CameraStats:
     reconnects: int = 0
     reconnect_failures: int = 0
     last_failure: str = ""
-
-
-class _RemovalHandler(pylon.ConfigurationEventHandler):
-    """Sets a flag when pylon reports the device removed. Never raises: an exception escaping
-    a pylon handler would stop grabbing."""
-
-    def __init__(self, on_removed: Callable[[], None]) -> None:
-        super().__init__()
-        self._on_removed = on_removed
-
-    def OnCameraDeviceRemoved(self, camera: Any) -> None:
-        try:
-            self._on_removed()
-        except Exception:
-            log.exception("removal handler failed")
-
-
-_open_cameras: weakref.WeakSet[BaslerCamera] = weakref.WeakSet()
-
-
-@atexit.register
-def _close_all_at_exit() -> None:
-    # Interpreter exit while pylon is still grabbing aborts the process (exit 134); a
-    # forgotten close() must not turn into a crash.
-    for camera in list(_open_cameras):
-        try:
-            camera.close()
-        except Exception:
-            log.exception("closing %s at exit failed", camera)
-
-
-def _check_sigalrm() -> None:
-    # Seen with pypylon 26.10 (strace): pylon times its internal waits with SIGALRM timers and
-    # its own handler. With a Python SIGALRM handler installed over it (signal.alarm,
-    # pytest-timeout's default method) those signals reached Python instead: a grab failed with
-    # that handler's exception, or never returned.
-    handler = signal.getsignal(signal.SIGALRM)
-    if callable(handler):
-        log.warning(
-            "a Python SIGALRM handler is installed (%r); pylon times its waits with SIGALRM, "
-            "so grabs may fail or hang: use timers that do not rely on signals",
-            handler,
-        )
 
 
 class BaslerCamera(Camera):
@@ -131,7 +86,7 @@ class BaslerCamera(Camera):
         self._removed = threading.Event()
         self._grab_lock = threading.Lock()  # one grab (or reconfiguration) at a time
         self._dev_lock = threading.Lock()  # guards the self._cam swap
-        self._handler = _RemovalHandler(self._removed.set)
+        self._handler = RemovalHandler(self._removed.set)
         self._converter = ResultConverter()
         self._applied: features.Report = {}
         self._pfs: Path | None = None  # a .pfs loaded by the user, reloaded on reconnect
@@ -172,10 +127,10 @@ class BaslerCamera(Camera):
         if self._opened:
             return
         self._closing.clear()
-        _check_sigalrm()
+        check_sigalrm()
         self._connect()
         self._opened = True
-        _open_cameras.add(self)
+        open_cameras.add(self)
 
     def close(self) -> None:
         """Stop grabbing and release the camera; safe from any thread, idempotent."""
@@ -195,7 +150,7 @@ class BaslerCamera(Camera):
             if self._opened:
                 log.info("Basler camera %s closed (%s)", self._serial, self._stats_text())
             self._opened = False
-            _open_cameras.discard(self)
+            open_cameras.discard(self)
         finally:
             self._grab_lock.release()
 
