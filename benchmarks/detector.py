@@ -1,6 +1,6 @@
 """The paper's Table II and beyond: DiffDDet against its ablations and the classical detector.
 
-On the fixed, seeded 200-image synthetic test sets (``sorter_gui.vision.testset``, never
+On the fixed, seeded 200-image synthetic test sets (``sorter_gui.sim.testset``, never
 trained on): the paper-mode set at 640x512 (Table II: mAP50 on category x direction, the
 paper's metric, mAP50 and mAP50:95 on category, direction accuracy, and CPU latency per
 640x512 frame, wall time of ``detect`` with the image already read, at 1 and 4 DDIM steps),
@@ -30,13 +30,13 @@ import torch
 
 from sorter_gui import shipped
 from sorter_gui.fileio import atomic_write_json
+from sorter_gui.sim.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set, testset_dir
 from sorter_gui.vision.classic import ClassicDetector
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.detection import Detection, Detector
 from sorter_gui.vision.diffddet import CheckpointError, load_detector
 from sorter_gui.vision.diffddet.validate import EVAL_SCORE_THRESHOLD, subset
 from sorter_gui.vision.evaluate import detect_dataset, evaluate, evaluate_report
-from sorter_gui.vision.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set, testset_dir
 
 WIDTH, HEIGHT = 640, 512
 DEFAULT_MODEL = shipped.model_file()

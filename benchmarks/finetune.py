@@ -36,6 +36,7 @@ import torch
 from sorter_gui import shipped
 from sorter_gui.config import save_toml
 from sorter_gui.fileio import atomic_write_json
+from sorter_gui.sim.synth_dataset import write_synth_dataset
 from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset
 from sorter_gui.vision.diffddet import load_detector
 from sorter_gui.vision.diffddet.config import RunConfig, load_run_config
@@ -43,7 +44,6 @@ from sorter_gui.vision.diffddet.finetune import finetune_model_config
 from sorter_gui.vision.diffddet.train_cli import main as train_main
 from sorter_gui.vision.diffddet.validate import EVAL_SCORE_THRESHOLD
 from sorter_gui.vision.evaluate import detect_dataset, evaluate_report
-from sorter_gui.vision.synth_dataset import write_synth_dataset
 
 WIDTH, HEIGHT = 640, 512
 PAPER = ("stabilivolt", "drcode", "inductance")

@@ -1,6 +1,6 @@
 """Benchmark of the classical baseline detector on the fixed synthetic test set.
 
-Scores ``ClassicDetector`` on the 200-image seeded test set (``sorter_gui.vision.testset``) at
+Scores ``ClassicDetector`` on the 200-image seeded test set (``sorter_gui.sim.testset``) at
 640x512 (the resolution the DiffDDet benchmark uses, so the rows compare) and at 1280x1024
 (the camera's), and times ``detect`` per 1280x1024 frame. Prints markdown tables.
 
@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from sorter_gui.fileio import atomic_write_json
+from sorter_gui.sim.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set, testset_dir
 from sorter_gui.vision.classic import ClassicDetector
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.evaluate import detect_dataset, evaluate_report
-from sorter_gui.vision.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set, testset_dir
 
 RESOLUTIONS = ((640, 512), (1280, 1024))
 

@@ -159,6 +159,11 @@ def add_subcommands(parser: argparse.ArgumentParser, **kwargs: Any) -> argparse.
 # --- logging -------------------------------------------------------------------------------
 
 
+def default_workers() -> int:
+    """Worker processes a command uses unless told (``--workers``)."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
 def log_level(args: argparse.Namespace, default: int = logging.WARNING) -> int:
     return logging.DEBUG if getattr(args, "verbose", False) else default
 

@@ -54,6 +54,7 @@ from sorter_gui.cell.backends import setup_identity
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.threads import start_worker, stop_thread
 from sorter_gui.domain.arm import ArmError, ArmLimits, MoveMode, Pose
+from sorter_gui.hardware.backend import DrawsToolMarker, camera_backend
 from sorter_gui.hardware.camera import Frame
 
 log = logging.getLogger(__name__)
@@ -304,16 +305,13 @@ class CalibrationSession(QObject):
         world = parts.world
         show = None
         radius = None
-        if world is not None and hasattr(world, "tool_marker_visible"):
+        if world is not None:
 
             def show(visible: bool) -> None:
                 world.tool_marker_visible = visible
 
-            geometry = getattr(parts.camera, "geometry", None)
-            if geometry is not None:
-                from sorter_gui.sim.scene_render import TOOL_MARKER_RADIUS_MM
-
-                radius = TOOL_MARKER_RADIUS_MM * geometry.scale_px_per_mm
+            if isinstance(parts.camera, DrawsToolMarker):
+                radius = parts.camera.tool_marker_radius_px()
         session = cls(
             services.camera,
             services.arm,
@@ -325,7 +323,7 @@ class CalibrationSession(QObject):
             limits=parts.arm.limits,
             touch_z_mm=config.arm.table_z_mm + 5.0,
             hover_z_mm=config.arm.approach_z_mm,
-            settle_s=0.0 if config.camera.backend == "sim" else 0.3,
+            settle_s=camera_backend(config.camera.backend).settle_s,
             parent=parent,
         )
 

@@ -30,6 +30,7 @@ from sorter_gui.cli_common import integer
 from sorter_gui.config import ConfigError
 from sorter_gui.domain.arm import ArmError, ArmRecovery, PickParams, Pose
 from sorter_gui.hardware.arm import Arm
+from sorter_gui.hardware.backend import SimulatedTable
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 from sorter_gui.hardware.exit_guard import ExitGuard, ExitSignal, signal_name
 from sorter_gui.log import setup_logging
@@ -282,12 +283,12 @@ def run_interruptibly(job: SortJob, arm: Arm) -> dict:
     return outcome["summary"]
 
 
-def table_clear(summary: dict, world: object = None) -> bool:
+def table_clear(summary: dict, world: SimulatedTable | None = None) -> bool:
     """Did the job end with a clear table? On the simulated cell the world knows the truth, so
     a detector that misses parts fails visibly (``sim_parts_on_table`` in the summary)."""
     clear = summary["state"] == "done" and summary["parts_left"] == 0
     if world is not None:
-        on_table = len(world.parts)  # type: ignore[attr-defined]
+        on_table = len(world.parts)
         summary["sim_parts_on_table"] = on_table
         if on_table:
             print(

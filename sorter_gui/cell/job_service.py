@@ -27,6 +27,7 @@ from sorter_gui.cell.records import RESUMABLE_STATES, JobRecords, PickRecord, Re
 from sorter_gui.cell.sim_table import keep_world_beside
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.cell.threads import start_worker, stop_thread
+from sorter_gui.hardware.backend import SimulatedTable
 from sorter_gui.hardware.camera import Frame
 from sorter_gui.planning import GenerationStats
 
@@ -105,7 +106,7 @@ class JobService(QObject):
         records: JobRecords | None = None,
         capture_timeout_s: float = 10.0,
         parent: QObject | None = None,
-        world: Any = None,
+        world: SimulatedTable | None = None,
     ) -> None:
         super().__init__(parent)
         self.settings = settings

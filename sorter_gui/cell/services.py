@@ -11,12 +11,11 @@ from sorter_gui.cell.backends import (
     CellParts,
     describe_detector,
     job_settings,
-    list_serial_ports,
     make_arm,
     make_detector,
     make_parts,
     records_file,
-    sim_part_names,
+    table_part_names,
 )
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.detector_service import DetectorService
@@ -25,6 +24,7 @@ from sorter_gui.cell.log_bridge import LogBridge
 from sorter_gui.cell.planner_service import PlannerService, plan_function
 from sorter_gui.cell.records import JobRecords
 from sorter_gui.config import AppConfig, ConfigError
+from sorter_gui.hardware.backend import arm_backend
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +74,7 @@ class CellServices:
             detector = make_detector(config)
         parts = make_parts(config, detector)
         world = self.parts.world
-        names = sim_part_names(config, parts) if world is not None else ()
+        names = table_part_names(config, parts, world) if world is not None else ()
         if world is not None:
             try:
                 world.set_catalogue(names, parts.bin_points(), parts.bin_names)
@@ -123,9 +123,7 @@ class CellServices:
         return describe_detector(self.parts.detector, self.parts.config)
 
     def list_ports(self) -> list[str]:
-        if self.parts.config.arm.backend == "sim":
-            return ["sim"]
-        return list_serial_ports()
+        return arm_backend(self.parts.config.arm.backend).list_ports()
 
 
 def _detector_inputs(config: AppConfig) -> tuple[object, ...]:
@@ -149,7 +147,7 @@ def make_services(
     detector = DetectorService(parts.detector)
     planner = PlannerService(config.planner)
     factory = None
-    if config.arm.backend == "dobot":
+    if arm_backend(config.arm.backend).reconnects:
 
         def factory(port: str | None):
             return make_arm(config, None, port)
@@ -164,7 +162,7 @@ def make_services(
         arm,
         plan_function(config.planner),
         records,
-        world=parts.world if config.arm.backend == "sim" else None,
+        world=parts.world if arm_backend(config.arm.backend).table is not None else None,
     )
     return CellServices(
         parts, config_path, camera, detector, planner, arm, job, records, LogBridge(), config_source

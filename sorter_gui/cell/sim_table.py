@@ -5,16 +5,18 @@ grasp and release to ``<records>.world.json``, and read back when a job is resum
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 from sorter_gui.cell.records import JobRecords, RecordsError
+from sorter_gui.hardware.backend import SimulatedTable
 
 
 def world_path(records_path: Path) -> Path:
     return records_path.with_name(records_path.name + ".world.json")
 
 
-def keep_world_beside(world: Any, records: JobRecords, resume: int | None = None) -> Path:
+def keep_world_beside(
+    world: SimulatedTable, records: JobRecords, resume: int | None = None
+) -> Path:
     """Persist ``world`` beside ``records`` from now on. ``resume``: first put the table back
     as the last job left it; that must be the job being resumed (the file holds the table of
     the latest job run on these records). Raises :class:`RecordsError`."""

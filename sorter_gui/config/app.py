@@ -9,13 +9,19 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from sorter_gui.config.devices import ArmConfig, CameraConfig
-from sorter_gui.config.loading import ConfigError, StrictModel, field_error, load_toml
+from sorter_gui.config.loading import (
+    ConfigError,
+    DetectorKind,
+    StrictModel,
+    field_error,
+    load_toml,
+)
 from sorter_gui.config.parts import REJECT_BIN, BinConfig, BinRef, PartConfig
 from sorter_gui.domain.part_rules import PartRule, default_rule
 
 
 class DetectorConfig(StrictModel):
-    kind: Literal["diffddet", "classic"] = "diffddet"
+    kind: DetectorKind = "diffddet"
     model: Path | None = Field(None, description="DiffDDet checkpoint (unset: the shipped model)")
     steps: int = Field(1, ge=1, le=10)
     score_threshold: float = Field(0.5, ge=0, le=1)

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
 
 from pydantic import Field, model_validator
 
-from sorter_gui.config.loading import StrictModel, field_error
+from sorter_gui.config.loading import ArmBackendName, CameraBackendName, StrictModel, field_error
 from sorter_gui.domain.arm import ArmLimits, Pose
 
 MAX_IMAGE_SIDE = 16384  # pixels: above every industrial camera, still allocatable for a frame
 
 
 class CameraConfig(StrictModel):
-    backend: Literal["sim", "basler", "folder"] = "sim"
+    backend: CameraBackendName = "sim"
     serial: str | None = None
     folder: Path | None = None
     fps: float = Field(17.0, gt=0, le=200)
@@ -63,7 +62,7 @@ class ArmLimitsConfig(StrictModel):
 
 
 class ArmConfig(StrictModel):
-    backend: Literal["sim", "dobot"] = "sim"
+    backend: ArmBackendName = "sim"
     port: str | None = None
     speed_mm_s: float = Field(200.0, gt=0, le=500)
     acceleration_mm_s2: float = Field(200.0, gt=0, le=1000)

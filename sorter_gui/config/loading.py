@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import re
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
+from sorter_gui import plugins
 from sorter_gui.fileio import atomic_write_text
 
 M = TypeVar("M", bound=BaseModel)
@@ -89,3 +91,19 @@ def field_error(loc: tuple[str | int, ...], message: str, value: Any) -> Validat
         "geometry",
         [InitErrorDetails(type=PydanticCustomError("geometry", message), loc=loc, input=value)],
     )
+
+
+def _installed_in(group: plugins.Group) -> Callable[[str], str]:
+    def check(name: str) -> str:
+        why = plugins.not_installed(group, name)
+        if why is not None:
+            raise PydanticCustomError("backend", why)
+        return name
+
+    return check
+
+
+# a backend's name as the config gives it, checked against the installed ones (sorter_gui.plugins)
+CameraBackendName = Annotated[str, AfterValidator(_installed_in(plugins.CAMERA))]
+ArmBackendName = Annotated[str, AfterValidator(_installed_in(plugins.ARM))]
+DetectorKind = Annotated[str, AfterValidator(_installed_in(plugins.DETECTOR))]

@@ -22,7 +22,7 @@ from typing import Any
 
 import cv2
 
-from sorter_gui import cli_common, paths
+from sorter_gui import cli_common, paths, plugins
 from sorter_gui.cli_common import integer, number
 from sorter_gui.config import CameraConfig, ConfigError
 from sorter_gui.fileio import atomic_write_bytes, atomic_write_text
@@ -49,7 +49,7 @@ _gain = number(-100.0, 100.0)
 def _add_camera_options(p: argparse.ArgumentParser, required: bool = True) -> None:
     p.add_argument(
         "--backend",
-        choices=("basler", "folder", "sim"),
+        choices=plugins.installed(plugins.CAMERA),
         required=required,
         help="which camera: a Basler (pypylon), a folder of images or a video, the simulation",
     )
@@ -189,7 +189,7 @@ def _environment() -> dict[str, Any]:
         "opencv": cv2.__version__,
         "PYLON_CAMEMU": os.environ.get("PYLON_CAMEMU"),
         "basler_cameras": [d.as_dict() for d in list_devices()],
-        "backends": ["basler", "folder", "sim"],
+        "backends": list(plugins.installed(plugins.CAMERA)),
     }
 
 

@@ -18,6 +18,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from sorter_gui.config import CameraConfig
+from sorter_gui.hardware.backend import BackendContext
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 
 log = logging.getLogger(__name__)
@@ -237,3 +239,10 @@ class FolderCamera(Camera):
             "failed": self.failed,
             "native_fps": getattr(frames, "native_fps", None),
         }
+
+
+def create(config: CameraConfig, context: BackendContext) -> FolderCamera:
+    """The ``folder`` camera backend (entry point ``sorter_gui.cameras``)."""
+    if config.folder is None:
+        raise CameraError("camera.folder: the folder backend needs a folder or video file")
+    return FolderCamera(Path(config.folder), fps=config.fps, loop=context.loop)

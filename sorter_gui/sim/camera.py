@@ -14,7 +14,7 @@ import numpy as np
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 from sorter_gui.sim.geometry import CameraGeometry
-from sorter_gui.sim.scene_render import WorldRenderer
+from sorter_gui.sim.scene_render import TOOL_MARKER_RADIUS_MM, WorldRenderer
 from sorter_gui.sim.synth import PartAnnotation
 from sorter_gui.sim.world import SimWorld
 
@@ -136,6 +136,10 @@ class SimCamera(Camera):
         renderer = self.renderer()
         with self._render_lock:
             return renderer.annotations(self.world.parts)
+
+    def tool_marker_radius_px(self) -> float:
+        """How large the table's tool marker (calibration) shows in this camera's frames."""
+        return TOOL_MARKER_RADIUS_MM * self.geometry.scale_px_per_mm
 
     def mapping(self) -> PlanarMapping:
         """The exact pixel → table mapping of this camera at its resolution, with the world's

@@ -311,6 +311,10 @@ class SimWorld:
             checked[name] = (bx, by, bz)
         return checked
 
+    def check_parts(self, names: Iterable[str], where: str) -> tuple[str, ...]:
+        """``names`` when the table can show every one (else :class:`CatalogueError`)."""
+        return check_renderable(names, where)
+
     def set_catalogue(
         self,
         part_names: Sequence[str],

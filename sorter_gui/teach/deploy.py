@@ -25,6 +25,7 @@ from typing import Any
 from sorter_gui.config import AppConfig, BinConfig, ConfigError, PartConfig, parse_model
 from sorter_gui.domain.catalogue import CatalogueError
 from sorter_gui.fileio import atomic_write_bytes, atomic_write_json
+from sorter_gui.hardware.backend import camera_backend
 from sorter_gui.teach.catalogue import TeachCatalogue, rgb_to_hex
 from sorter_gui.user_config import save_config
 
@@ -59,11 +60,10 @@ def check_deployable(
         why = config.arm.bin_problem(x, y, z)
         if why:
             raise DeployError(f"the bin of {name!r} is out of the arm's reach: {why[1]}")
-    if config.camera.backend == "sim":
-        from sorter_gui.sim.looks import check_renderable
-
+    check_drawable = camera_backend(config.camera.backend).check_parts
+    if check_drawable is not None:
         try:
-            check_renderable(parts, "the model's parts")
+            check_drawable(parts, "the model's parts")
         except CatalogueError as exc:
             raise DeployError(f"{exc} (the cell's camera is simulated)") from None
     floor = config.detector.min_map50

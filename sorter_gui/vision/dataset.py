@@ -557,6 +557,9 @@ def validate(dataset: CocoDataset, *, check_files: bool = True) -> None:
     dataset.validate(check_files=check_files)
 
 
+IMAGE_FORMATS = ("png", "jpg")  # the image files a dataset writer can write
+
+
 def write_image(path: str | Path, image: np.ndarray, *, jpeg_quality: int = 95) -> Path:
     """Encode ``image`` by the file's suffix and write it atomically."""
     target = Path(path)

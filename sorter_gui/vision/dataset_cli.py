@@ -17,9 +17,9 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from sorter_gui import cli_common
-from sorter_gui.cli_common import integer
-from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, DatasetError
+from sorter_gui import cli_common, plugins
+from sorter_gui.cli_common import default_workers, integer
+from sorter_gui.vision.dataset import ANNOTATIONS_FILE, IMAGE_FORMATS, CocoDataset, DatasetError
 from sorter_gui.vision.detection import NUM_DIRECTIONS
 from sorter_gui.vision.formats.convert import (
     EXPORT_FORMATS,
@@ -29,7 +29,6 @@ from sorter_gui.vision.formats.convert import (
     load_datasets,
 )
 from sorter_gui.vision.formats.labels import LabelError, split_names
-from sorter_gui.vision.synth_dataset import IMAGE_FORMATS, default_workers, write_synth_dataset
 
 PROG = "sorter-dataset"
 EXAMPLES = """examples:
@@ -149,6 +148,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
         return fail(f"{args.out} already holds a dataset (pass --force to replace it)")
     if args.width < 32 or args.height < 32:
         return fail(f"image size must be at least 32x32 (got {args.width}x{args.height})")
+    # the simulator's renderer, installed as the dataset renderer "synth"
+    write_synth_dataset = plugins.load(plugins.DATASET_RENDERER, "synth")
     started = time.perf_counter()
     dataset = write_synth_dataset(
         args.out,

@@ -34,18 +34,26 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from sorter_gui import plugins
 from sorter_gui.cell.cell_catalogue import cell_catalogue
 from sorter_gui.config import AppConfig, BinConfig, ConfigError, parse_model, resolve_paths
 from sorter_gui.domain.arm import ArmLimits
 from sorter_gui.domain.catalogue import PAPER_PARTS, CatalogueError, check_catalogue
+from sorter_gui.hardware.backend import arm_backend, camera_backend
 from sorter_gui.user_config import save_config
 
 log = logging.getLogger(__name__)
 
+
+def _installed(group: plugins.Group, default: str) -> tuple[str, ...]:
+    """The installed backends, the default first."""
+    return (default, *(n for n in plugins.installed(group) if n != default))
+
+
 CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
-    ("camera", "backend"): ("sim", "basler", "folder"),
-    ("arm", "backend"): ("sim", "dobot"),
-    ("detector", "kind"): ("diffddet", "classic"),
+    ("camera", "backend"): _installed(plugins.CAMERA, "sim"),
+    ("arm", "backend"): _installed(plugins.ARM, "sim"),
+    ("detector", "kind"): _installed(plugins.DETECTOR, "diffddet"),
     ("planner", "method"): ("best", "ga-nn", "ga", "nn", "exact"),
 }
 PAGES: dict[str, tuple[tuple[str, str, str], ...]] = {
@@ -128,15 +136,15 @@ def semantic_problems(
                     problems.append(f"detector.model: {exc}")
             else:
                 names = found
-    if config.arm.backend == "sim" and config.camera.backend != "sim":
+    arm = arm_backend(config.arm.backend)
+    if arm.table is not None and camera_backend(config.camera.backend).table is None:
         problems.append(
-            "arm.backend: the simulated arm needs the simulated camera (camera.backend sim)"
+            f"arm.backend: the simulated arm needs the simulated camera (camera.backend "
+            f"{config.camera.backend} does not show the table arm.backend "
+            f"{config.arm.backend} picks from)"
         )
-    from sorter_gui.sim.world import DEFAULT_BINS
-
-    sim_bins = DEFAULT_BINS if config.arm.backend == "sim" else None
     try:
-        cell_catalogue(config, names, sim_bins)
+        cell_catalogue(config, names, arm.default_bins)
     except ConfigError as exc:
         problems.append(str(exc))
     return problems

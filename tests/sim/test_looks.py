@@ -18,10 +18,10 @@ from sorter_gui.sim.looks import (
 )
 from sorter_gui.sim.render import image_axis_matrix, make_sprite, part_affine
 from sorter_gui.sim.synth import synth_sample
+from sorter_gui.sim.synth_dataset import write_synth_dataset
 from sorter_gui.vision import dataset_cli
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.detection import CATEGORIES
-from sorter_gui.vision.synth_dataset import write_synth_dataset
 
 CLEAN = {"shadows": False, "blur": 0.0, "noise": 0.0, "max_overlap": 0.0, "touching": 0.0}
 NEW = tuple(n for n in renderable_parts() if n not in CATEGORIES)

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sorter_gui.sim.synth_dataset import sample_seed
 from sorter_gui.vision.detection import Detection
 from sorter_gui.vision.draw import category_color, direction_segment, draw_detections
-from sorter_gui.vision.synth_dataset import sample_seed
 
 
 def test_make_test_set_caches_and_regenerates(tmp_path: Path) -> None:
-    from sorter_gui.vision.testset import make_test_set
+    from sorter_gui.sim.testset import make_test_set
 
     first = make_test_set(tmp_path / "t", images=2, seed=3, width=160, height=128, workers=1)
     stamp = (tmp_path / "t" / "annotations.json").stat().st_mtime_ns

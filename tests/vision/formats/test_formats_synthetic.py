@@ -9,9 +9,9 @@ import pytest
 from format_helpers import assert_same_labels, import_ok
 
 from sorter_gui.domain.angles import axial_difference
+from sorter_gui.sim.synth_dataset import write_synth_dataset
 from sorter_gui.vision import dataset_cli
 from sorter_gui.vision.dataset import CocoDataset
-from sorter_gui.vision.synth_dataset import write_synth_dataset
 
 
 @pytest.fixture(scope="module")

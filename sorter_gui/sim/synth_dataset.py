@@ -9,7 +9,6 @@ categories are the renderer's ``catalogue`` option (the paper's three parts by d
 from __future__ import annotations
 
 import logging
-import os
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -18,11 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from sorter_gui.vision.dataset import CocoDataset, write_image
+from sorter_gui.cli_common import default_workers
+from sorter_gui.sim.synth import check_options, synth_sample
+from sorter_gui.vision.dataset import IMAGE_FORMATS, CocoDataset, write_image
 
 log = logging.getLogger(__name__)
 
-IMAGE_FORMATS = ("png", "jpg")
+__all__ = ["IMAGE_FORMATS", "default_workers", "sample_seed", "write_synth_dataset"]
 
 
 def sample_seed(seed: int, index: int) -> int:
@@ -32,8 +33,6 @@ def sample_seed(seed: int, index: int) -> int:
 
 def _render(job: tuple[int, int, int, int, str, str, dict[str, Any]]) -> tuple[str, list[dict]]:
     """Render and write one image (runs in a worker process)."""
-    from sorter_gui.sim.synth import synth_sample
-
     index, seed, width, height, out_dir, fmt, options = job
     image, parts = synth_sample(sample_seed(seed, index), width, height, **options)
     if image.shape != (height, width, 3):
@@ -62,10 +61,6 @@ def _render(job: tuple[int, int, int, int, str, str, dict[str, Any]]) -> tuple[s
     return name, labels
 
 
-def default_workers() -> int:
-    return max(1, min(4, os.cpu_count() or 1))
-
-
 def write_synth_dataset(
     out_dir: str | Path,
     images: int,
@@ -89,8 +84,6 @@ def write_synth_dataset(
         raise ValueError(f"image size must be at least 32x32 (got {width}x{height})")
     if image_format not in IMAGE_FORMATS:
         raise ValueError(f"image_format must be one of {IMAGE_FORMATS} (got {image_format!r})")
-    from sorter_gui.sim.synth import check_options
-
     names = check_options(options).names  # bad options are refused before any file is written
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

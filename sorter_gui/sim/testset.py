@@ -15,8 +15,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from sorter_gui.sim.synth_dataset import write_synth_dataset
 from sorter_gui.vision.dataset import CocoDataset, DatasetError
-from sorter_gui.vision.synth_dataset import write_synth_dataset
 
 log = logging.getLogger(__name__)
 

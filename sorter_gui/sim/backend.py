@@ -1,0 +1,79 @@
+"""The simulated camera and arm as backends (entry points ``sim`` in ``sorter_gui.cameras`` and
+``sorter_gui.arms``): both share one :class:`SimWorld`, the table the cell builds first."""
+
+from __future__ import annotations
+
+from sorter_gui.config import AppConfig, ArmConfig, CameraConfig, ConfigError
+from sorter_gui.domain.catalogue import CatalogueError
+from sorter_gui.hardware.backend import (
+    ArmBackend,
+    BackendContext,
+    CameraBackend,
+    SimulatedTable,
+    TableLayout,
+)
+from sorter_gui.sim.arm import SimArm
+from sorter_gui.sim.camera import SimCamera
+from sorter_gui.sim.looks import check_renderable
+from sorter_gui.sim.world import DEFAULT_BINS, SimWorld, make_scene
+
+
+def make_table(config: AppConfig, layout: TableLayout) -> SimWorld:
+    """The simulated table of the cell's parts and bins (a :class:`ConfigError` naming the
+    parts it cannot draw, or a bad ``sim.parts``)."""
+    try:
+        names = check_renderable(layout.part_names, layout.where)
+    except CatalogueError as exc:
+        raise ConfigError(str(exc)) from None
+    try:
+        scene = make_scene(
+            seed=config.sim.seed, parts=config.sim.parts, angles=config.sim.angles, names=names
+        )
+    except ValueError as exc:
+        raise ConfigError(f"sim.parts = {config.sim.parts}: {exc}") from None
+    return SimWorld(
+        scene,
+        bins=dict(layout.bins),
+        limits=config.arm.limits.build(),
+        part_names=names,
+        part_bins=dict(layout.part_bins),
+    )
+
+
+def _world(table: SimulatedTable | None) -> SimWorld | None:
+    # only the simulated table is ever handed to the simulated devices (make_table above)
+    return table if isinstance(table, SimWorld) else None
+
+
+def create_camera(config: CameraConfig, context: BackendContext) -> SimCamera:
+    """The camera over the cell's table (a fresh demo table of 12 parts on its own)."""
+    world = _world(context.table) or SimWorld(make_scene(seed=0, parts=12))
+    size = {k: v for k, v in (("width", config.width), ("height", config.height)) if v}
+    return SimCamera(world, fps=config.fps, **size)
+
+
+def create_arm(config: ArmConfig, context: BackendContext) -> SimArm:
+    world = _world(context.table)
+    if world is None:
+        raise ConfigError("arm.backend 'sim' needs the simulated camera (camera.backend 'sim')")
+    return SimArm(
+        world,
+        limits=config.limits.build(),
+        speed_mm_s=config.speed_mm_s,
+        time_scale=config.time_scale,
+        acceleration_mm_s2=config.acceleration_mm_s2,
+        jump_height_mm=config.jump_height_mm,
+        on_pose=context.on_pose,
+    )
+
+
+CAMERA = CameraBackend(
+    create=create_camera, settle_s=0.0, table=make_table, check_parts=check_renderable
+)
+ARM = ArmBackend(
+    create=create_arm,
+    table=make_table,
+    default_bins=DEFAULT_BINS,
+    live_poses=True,
+    list_ports=lambda: ["sim"],
+)
