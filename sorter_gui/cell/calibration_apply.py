@@ -17,6 +17,7 @@ from PySide6.QtCore import QObject
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.backends import setup_identity
 from sorter_gui.cell.calibration_session import CalibrationSession
+from sorter_gui.hardware.backend import DrawsToolMarker, camera_backend
 
 if TYPE_CHECKING:
     from sorter_gui.cell.services import CellServices
@@ -32,16 +33,13 @@ def session_for_cell(services: CellServices, parent: QObject | None = None) -> C
     world = parts.world
     show = None
     radius = None
-    if world is not None and hasattr(world, "tool_marker_visible"):
+    if world is not None:
 
         def show(visible: bool) -> None:
             world.tool_marker_visible = visible
 
-        geometry = getattr(parts.camera, "geometry", None)
-        if geometry is not None:
-            from sorter_gui.sim.scene_render import TOOL_MARKER_RADIUS_MM
-
-            radius = TOOL_MARKER_RADIUS_MM * geometry.scale_px_per_mm
+        if isinstance(parts.camera, DrawsToolMarker):
+            radius = parts.camera.tool_marker_radius_px()
     session = CalibrationSession(
         services.camera,
         services.arm,
@@ -53,7 +51,7 @@ def session_for_cell(services: CellServices, parent: QObject | None = None) -> C
         limits=parts.arm.limits,
         touch_z_mm=config.arm.table_z_mm + 5.0,
         hover_z_mm=config.arm.approach_z_mm,
-        settle_s=0.0 if config.camera.backend == "sim" else 0.3,
+        settle_s=camera_backend(config.camera.backend).settle_s,
         parent=parent,
     )
 
