@@ -9,6 +9,8 @@ import sys
 GUI_START = (
     "sorter_gui.app",
     "sorter_gui.widgets.main_window",
+    "sorter_gui.widgets.teach.workspace",
+    "sorter_gui.widgets.calibration_dialog",
     "sorter_gui.cell.services",
     "sorter_gui.cell.backends",
 )
