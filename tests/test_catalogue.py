@@ -46,6 +46,8 @@ def test_names_indices_labels_and_colours() -> None:
         (("a", "b", "a"), "a listed twice"),
         (("a", " b"), "surrounding spaces"),
         (("a", ""), "non-blank"),
+        (("Nut", "nut"), "Nut, nut listed twice .*differ by more than case"),
+        (("a", "b\tc"), "tabs"),
     ],
 )
 def test_bad_part_lists(names, message: str) -> None:

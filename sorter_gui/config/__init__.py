@@ -43,7 +43,6 @@ from sorter_gui.config.parts import (
     BinRef,
     ClassicRuleConfig,
     PartConfig,
-    colour_rgb,
 )
 
 __all__ = [
@@ -66,7 +65,6 @@ __all__ = [
     "PlannerConfig",
     "SimConfig",
     "StrictModel",
-    "colour_rgb",
     "format_validation_error",
     "load_app_config",
     "load_toml",

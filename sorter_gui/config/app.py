@@ -11,6 +11,7 @@ from pydantic import Field, model_validator
 from sorter_gui.config.devices import ArmConfig, CameraConfig
 from sorter_gui.config.loading import ConfigError, StrictModel, field_error, load_toml
 from sorter_gui.config.parts import REJECT_BIN, BinConfig, BinRef, PartConfig
+from sorter_gui.domain.catalogue import PART_NAME_RULE, is_part_name, part_name_key
 from sorter_gui.domain.part_rules import PartRule, default_rule
 
 
@@ -105,20 +106,17 @@ class AppConfig(StrictModel):
     def _check_parts(self) -> None:
         seen: dict[str, str] = {}
         for name, part in self.parts.items():
-            if not name.strip() or name != name.strip():
+            if not is_part_name(name):
+                raise field_error(("parts", name), PART_NAME_RULE, name)
+            key = part_name_key(name)
+            if key in seen:
                 raise field_error(
                     ("parts", name),
-                    "a part name must be non-blank, without surrounding spaces",
-                    name,
-                )
-            if name.casefold() in seen:
-                raise field_error(
-                    ("parts", name),
-                    f"names the same part as parts.{seen[name.casefold()]} (part names must "
+                    f"names the same part as parts.{seen[key]} (part names must "
                     "differ by more than case)",
                     name,
                 )
-            seen[name.casefold()] = name
+            seen[key] = name
             if isinstance(part.bin, BinConfig):
                 self._check_reach(("parts", name, "bin"), part.bin)
             elif isinstance(part.bin, str) and part.bin not in self.bins:

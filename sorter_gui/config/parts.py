@@ -3,12 +3,12 @@ bins they name."""
 
 from __future__ import annotations
 
-import re
 from typing import Annotated, Any
 
 from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from sorter_gui.config.loading import StrictModel, field_error
+from sorter_gui.domain.catalogue import COLOUR_EXPECTED, CatalogueError, parse_colour
 from sorter_gui.domain.part_rules import HUE_MAX, PartRule
 
 
@@ -39,16 +39,6 @@ BinRef = Annotated[
         custom_error_message="expected a table {x_mm, y_mm[, z_mm]} or the name of a [bins] table",
     ),
 ]
-_HEX_COLOUR = re.compile(r"^#[0-9a-fA-F]{6}$")
-COLOUR_EXPECTED = "expected a colour '#rrggbb' or [r, g, b] (each 0..255)"
-
-
-def colour_rgb(value: str | list[int] | tuple[int, ...]) -> tuple[int, int, int]:
-    """(r, g, b) of a checked colour value."""
-    if isinstance(value, str):
-        return (int(value[1:3], 16), int(value[3:5], 16), int(value[5:7], 16))
-    r, g, b = (int(v) for v in value)
-    return (r, g, b)
 
 
 class ClassicRuleConfig(StrictModel):
@@ -96,19 +86,15 @@ class PartConfig(StrictModel):
     def _colour(cls, value: Any) -> Any:
         if value is None:
             return None
-        if isinstance(value, str) and _HEX_COLOUR.match(value):
-            return value
-        if (
-            isinstance(value, list | tuple)
-            and len(value) == 3
-            and all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in value)
-        ):
-            return list(value)
-        raise ValueError(COLOUR_EXPECTED)
+        try:
+            parse_colour(value)
+        except CatalogueError:
+            raise ValueError(COLOUR_EXPECTED) from None
+        return value if isinstance(value, str) else list(value)
 
     @property
     def rgb(self) -> tuple[int, int, int] | None:
-        return None if self.colour is None else colour_rgb(self.colour)
+        return None if self.colour is None else parse_colour(self.colour)
 
 
 REJECT_BIN = "reject"  # the name of a reject bin given in place

@@ -17,6 +17,8 @@ the next unused colour of :data:`PALETTE_RGB`.
 
 from __future__ import annotations
 
+import re
+from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -60,22 +62,85 @@ def describe(names: Iterable[str]) -> str:
     return "[" + ", ".join(names) + "]"
 
 
-def check_part_names(names: Iterable[str], where: str = "catalogue") -> tuple[str, ...]:
-    """The names as a tuple, or :class:`CatalogueError`: at least one part, each a non-blank
-    string without surrounding spaces, none twice."""
+#: The rule every part name keeps (the cell config, a catalogue, a model, a teach project).
+PART_NAME_RULE = (
+    "a part name must be non-blank, without surrounding spaces, line breaks or tabs, and "
+    "differ from the other names by more than case"
+)
+
+
+def is_part_name(name: object) -> bool:
+    """Whether ``name`` can name a part on its own (see :data:`PART_NAME_RULE`)."""
+    return (
+        isinstance(name, str)
+        and bool(name.strip())
+        and name == name.strip()
+        and not any(ch in name for ch in "\n\r\t")
+    )
+
+
+def part_name_key(name: str) -> str:
+    """What two names of one part share: "Nut" and "nut" in one cell are a mistake."""
+    return name.casefold()
+
+
+def check_part_name(name: object, where: str = "part name") -> str:
+    """``name``, or :class:`CatalogueError` naming ``where`` when it breaks the rule."""
+    if not is_part_name(name):
+        raise CatalogueError(f"{where}: {PART_NAME_RULE} (got {name!r})")
+    return name  # type: ignore[return-value]
+
+
+def repeated_part_names(names: Iterable[str]) -> list[str]:
+    """The names another name repeats, ignoring case, sorted."""
+    found = list(names)
+    keys = Counter(part_name_key(n) for n in found)
+    return sorted({n for n in found if keys[part_name_key(n)] > 1})
+
+
+def check_part_names(
+    names: Iterable[str], where: str = "catalogue", *, allow_empty: bool = False
+) -> tuple[str, ...]:
+    """The names as a tuple, or :class:`CatalogueError`: at least one part (unless
+    ``allow_empty``), each keeping :data:`PART_NAME_RULE`, none twice (ignoring case)."""
     found = tuple(names) if not isinstance(names, str) else (names,)
-    if not found:
+    if not found and not allow_empty:
         raise CatalogueError(f"{where}: no parts (expected 1 or more part names)")
-    bad = [n for n in found if not isinstance(n, str) or not n.strip() or n != n.strip()]
+    bad = [n for n in found if not is_part_name(n)]
     if bad:
-        raise CatalogueError(
-            f"{where}: part names must be non-blank strings without surrounding spaces "
-            f"(got {', '.join(repr(b) for b in bad)})"
-        )
-    repeated = sorted({n for n in found if found.count(n) > 1})
+        raise CatalogueError(f"{where}: {PART_NAME_RULE} (got {', '.join(repr(b) for b in bad)})")
+    repeated = repeated_part_names(found)
     if repeated:
-        raise CatalogueError(f"{where}: part name(s) {', '.join(repeated)} listed twice")
+        raise CatalogueError(
+            f"{where}: part name(s) {', '.join(repeated)} listed twice "
+            "(part names must differ by more than case)"
+        )
     return found
+
+
+#: What a colour value may be, as messages say it.
+COLOUR_EXPECTED = "expected a colour '#rrggbb' or [r, g, b] (each 0..255)"
+_HEX_COLOUR = re.compile(r"^#[0-9a-fA-F]{6}$")
+
+
+def parse_colour(value: object, where: str = "colour") -> RGB:
+    """(r, g, b) of ``'#rrggbb'`` or ``[r, g, b]`` (integers 0..255); else
+    :class:`CatalogueError` naming ``where``."""
+    if isinstance(value, str) and _HEX_COLOUR.match(value):
+        return (int(value[1:3], 16), int(value[3:5], 16), int(value[5:7], 16))
+    if (
+        isinstance(value, list | tuple)
+        and len(value) == 3
+        and all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in value)
+    ):
+        r, g, b = value
+        return (r, g, b)
+    raise CatalogueError(f"{where}: {COLOUR_EXPECTED} (got {value!r})")
+
+
+def rgb_to_hex(rgb: RGB) -> str:
+    """``'#rrggbb'`` of (r, g, b)."""
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
 
 
 @dataclass(frozen=True)
@@ -201,15 +266,23 @@ def check_catalogue(
 
 __all__ = [
     "CATEGORY_RGB",
+    "COLOUR_EXPECTED",
     "FALLBACK_RGB",
     "PALETTE_RGB",
     "PAPER_CATALOGUE",
     "PAPER_PARTS",
+    "PART_NAME_RULE",
     "RGB",
     "Catalogue",
     "CatalogueError",
     "PartSpec",
     "check_catalogue",
+    "check_part_name",
     "check_part_names",
     "describe",
+    "is_part_name",
+    "parse_colour",
+    "part_name_key",
+    "repeated_part_names",
+    "rgb_to_hex",
 ]

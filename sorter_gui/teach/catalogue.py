@@ -14,7 +14,6 @@ refused leaves the old one as it was.
 
 from __future__ import annotations
 
-import re
 import tomllib
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, replace
@@ -23,50 +22,20 @@ from typing import Any
 
 import tomli_w
 
-from sorter_gui.domain.catalogue import CATEGORY_RGB
+from sorter_gui.domain.catalogue import (
+    CATEGORY_RGB,
+    PALETTE_RGB,
+    RGB,
+    CatalogueError,
+    check_part_name,
+    check_part_names,
+    parse_colour,
+    part_name_key,
+    rgb_to_hex,
+)
 from sorter_gui.fileio import atomic_write_text
 
-RGB = tuple[int, int, int]
 BinMM = tuple[float, float, float]
-
-#: Colours handed to new parts that bring none (after the paper's parts' own colours).
-PALETTE_RGB: tuple[RGB, ...] = (
-    (60, 220, 90),
-    (255, 70, 70),
-    (80, 120, 255),
-    (170, 110, 255),
-    (255, 170, 200),
-    (140, 255, 210),
-    (205, 160, 90),
-    (0, 160, 150),
-    (255, 255, 255),
-    (150, 150, 150),
-)
-_HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
-
-
-class CatalogueError(ValueError):
-    """An edit or a file the catalogue refuses; the message names the part or the key."""
-
-
-def rgb_to_hex(rgb: RGB) -> str:
-    return "#{:02x}{:02x}{:02x}".format(*rgb)
-
-
-def hex_to_rgb(text: str, where: str = "colour") -> RGB:
-    if not isinstance(text, str) or not _HEX.match(text):
-        raise CatalogueError(f"{where}: expected a colour '#rrggbb' (got {text!r})")
-    return (int(text[1:3], 16), int(text[3:5], 16), int(text[5:7], 16))
-
-
-def check_name(name: Any, where: str = "part name") -> str:
-    if not isinstance(name, str) or not name.strip():
-        raise CatalogueError(f"{where}: expected a non-blank name (got {name!r})")
-    if name != name.strip():
-        raise CatalogueError(f"{where}: {name!r} starts or ends with a space")
-    if any(ch in name for ch in "\n\r\t"):
-        raise CatalogueError(f"{where}: {name!r} holds a line break or tab")
-    return name
 
 
 @dataclass(frozen=True)
@@ -81,10 +50,7 @@ class TeachCatalogue:
     parts: tuple[TeachPart, ...] = ()
 
     def __post_init__(self) -> None:
-        names = [check_name(p.name) for p in self.parts]
-        repeated = sorted({n for n in names if names.count(n) > 1})
-        if repeated:
-            raise CatalogueError(f"part name(s) {', '.join(repeated)} listed twice")
+        check_part_names(self.names, "teach catalogue", allow_empty=True)
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -118,15 +84,18 @@ class TeachCatalogue:
     def added(
         self, name: str, rgb: RGB | None = None, bin_mm: BinMM | None = None
     ) -> TeachCatalogue:
-        check_name(name)
-        if name in self:
-            raise CatalogueError(f"part {name!r} is already in the catalogue")
+        check_part_name(name)
+        if self._same_part(name) is not None:
+            raise CatalogueError(
+                f"part {name!r} is already in the catalogue (as {self._same_part(name)!r}; part "
+                "names must differ by more than case)"
+            )
         return TeachCatalogue((*self.parts, TeachPart(name, rgb or self.next_colour(), bin_mm)))
 
     def renamed(self, old: str, new: str) -> TeachCatalogue:
         self.part(old)
-        check_name(new)
-        if new != old and new in self:
+        check_part_name(new)
+        if self._same_part(new) not in (None, old):
             raise CatalogueError(f"cannot rename {old!r} to {new!r}: that part already exists")
         return TeachCatalogue(tuple(replace(p, name=new) if p.name == old else p for p in self))
 
@@ -136,10 +105,8 @@ class TeachCatalogue:
 
     def with_colour(self, name: str, rgb: RGB) -> TeachCatalogue:
         self.part(name)
-        if len(rgb) != 3 or not all(0 <= int(v) <= 255 for v in rgb):
-            raise CatalogueError(f"part {name!r}: colour must be three values 0..255 (got {rgb})")
-        value = tuple(int(v) for v in rgb)
-        return TeachCatalogue(tuple(replace(p, rgb=value) if p.name == name else p for p in self))  # type: ignore[arg-type]
+        value = parse_colour(tuple(rgb), f"part {name!r}: colour")
+        return TeachCatalogue(tuple(replace(p, rgb=value) if p.name == name else p for p in self))
 
     def with_bin(self, name: str, bin_mm: BinMM | None) -> TeachCatalogue:
         self.part(name)
@@ -147,6 +114,11 @@ class TeachCatalogue:
         return TeachCatalogue(
             tuple(replace(p, bin_mm=value) if p.name == name else p for p in self)
         )
+
+    def _same_part(self, name: str) -> str | None:
+        """The part's name that ``name`` names too (ignoring case), if any."""
+        key = part_name_key(name)
+        return next((p.name for p in self.parts if part_name_key(p.name) == key), None)
 
     def next_colour(self) -> RGB:
         taken = {p.rgb for p in self.parts}
@@ -193,8 +165,8 @@ class TeachCatalogue:
             unknown = sorted(set(entry) - {"name", "colour", "bin"})
             if unknown:
                 raise CatalogueError(f"{where}: unknown key(s) {', '.join(unknown)}")
-            name = check_name(entry.get("name"), f"{where}.name")
-            rgb = hex_to_rgb(entry.get("colour", ""), f"{where}.colour")
+            name = check_part_name(entry.get("name"), f"{where}.name")
+            rgb = parse_colour(entry.get("colour", ""), f"{where}.colour")
             bin_mm = entry.get("bin")
             parts.append(
                 TeachPart(name, rgb, None if bin_mm is None else _check_bin(bin_mm, f"{where}.bin"))

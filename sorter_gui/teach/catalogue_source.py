@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Protocol
 
 from sorter_gui.config import AppConfig, ConfigError
-from sorter_gui.teach.catalogue import BinMM, CatalogueError, TeachCatalogue, TeachPart
+from sorter_gui.domain.catalogue import CatalogueError
+from sorter_gui.teach.catalogue import BinMM, TeachCatalogue, TeachPart
 from sorter_gui.user_config import save_config
 
 log = logging.getLogger(__name__)

@@ -23,9 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from sorter_gui.config import AppConfig, BinConfig, ConfigError, PartConfig, parse_model
-from sorter_gui.domain.catalogue import CatalogueError
+from sorter_gui.domain.catalogue import CatalogueError, rgb_to_hex
 from sorter_gui.fileio import atomic_write_bytes, atomic_write_json
-from sorter_gui.teach.catalogue import TeachCatalogue, rgb_to_hex
+from sorter_gui.teach.catalogue import TeachCatalogue
 from sorter_gui.user_config import save_config
 
 

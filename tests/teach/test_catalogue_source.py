@@ -10,9 +10,9 @@ import pytest
 
 from sorter_gui.cell.testing import sim_config
 from sorter_gui.config import AppConfig, load_app_config, save_toml
-from sorter_gui.domain.catalogue import PAPER_PARTS, Catalogue
+from sorter_gui.domain.catalogue import PAPER_PARTS, Catalogue, CatalogueError
 from sorter_gui.sim.world import DEFAULT_BINS
-from sorter_gui.teach.catalogue import CatalogueError, TeachCatalogue, TeachPart
+from sorter_gui.teach.catalogue import TeachCatalogue, TeachPart
 from sorter_gui.teach.catalogue_source import (
     CellConfigCatalogue,
     CellSide,

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sorter_gui.teach.catalogue import CatalogueError, TeachCatalogue
+from sorter_gui.domain.catalogue import CatalogueError
+from sorter_gui.teach.catalogue import TeachCatalogue
 from sorter_gui.teach.catalogue_source import ProjectCatalogue, catalogue_source
 
 
@@ -23,6 +24,7 @@ def test_edits_return_new_catalogues_and_refuse_clearly():
     assert cat3.removed("resistor").names == ("drcode", "diode")
     for bad, match in (
         (lambda: cat2.added("drcode"), "already"),
+        (lambda: cat2.added("DrCode"), "already .*differ by more than case"),
         (lambda: cat2.added(" x"), "space"),
         (lambda: cat2.added(""), "non-blank"),
         (lambda: cat2.renamed("led", "drcode"), "already exists"),

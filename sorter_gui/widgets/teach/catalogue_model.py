@@ -8,8 +8,9 @@ import logging
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QColor
 
+from sorter_gui.domain.catalogue import RGB, CatalogueError
 from sorter_gui.teach.captures import CaptureFolder
-from sorter_gui.teach.catalogue import RGB, BinMM, CatalogueError, TeachCatalogue
+from sorter_gui.teach.catalogue import BinMM, TeachCatalogue
 from sorter_gui.teach.catalogue_source import CatalogueSource
 from sorter_gui.teach.labels import LabelStore
 

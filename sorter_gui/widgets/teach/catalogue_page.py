@@ -29,6 +29,7 @@ from PySide6.QtWidgets import (
 
 from sorter_gui.cell.services import CellServices
 from sorter_gui.domain.arm import ArmLimits, Pose
+from sorter_gui.domain.catalogue import rgb_to_hex
 from sorter_gui.teach.catalogue import TeachCatalogue
 from sorter_gui.widgets.modeless import show_modeless
 from sorter_gui.widgets.teach.catalogue_model import CatalogueModel
@@ -130,7 +131,7 @@ class CataloguePage(QWidget):
             name = QTableWidgetItem(part.name)
             name.setData(Qt.ItemDataRole.UserRole, part.name)
             self.table.setItem(row, 0, name)
-            swatch = QTableWidgetItem(f"#{part.rgb[0]:02x}{part.rgb[1]:02x}{part.rgb[2]:02x}")
+            swatch = QTableWidgetItem(rgb_to_hex(part.rgb))
             swatch.setBackground(QColor(*part.rgb))
             swatch.setFlags(swatch.flags() & ~Qt.ItemFlag.ItemIsEditable)
             self.table.setItem(row, 1, swatch)

@@ -30,11 +30,11 @@ from PySide6.QtWidgets import (
 from sorter_gui.teach import box_geometry as geo
 from sorter_gui.teach.labels import ImageLabels, LabelBox
 from sorter_gui.vision.formats.rbox import RBox
+from sorter_gui.widgets.style import FALLBACK
 from sorter_gui.widgets.teach.box_item import BoxItem
 from sorter_gui.widgets.teach.box_layer import BoxLayer
 
 MIN_DRAW_SCREEN_PX = 4.0
-FALLBACK = QColor(255, 255, 0)
 
 
 @dataclass
