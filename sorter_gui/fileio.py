@@ -1,14 +1,77 @@
-"""Writing files so that a crash never leaves a half-written one behind."""
+"""Files: reading one with an error that names it and what it is, writing one so that a crash
+never leaves it half-written, and the checks shared by readers of images and JSON."""
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import stat
 import tempfile
 from pathlib import Path
 from typing import Any
+
+#: The image files the readers take (each is one ``cv2.imread`` decodes).
+IMAGE_SUFFIXES: tuple[str, ...] = (
+    ".png",
+    ".jpg",
+    ".jpeg",
+    ".bmp",
+    ".tif",
+    ".tiff",
+    ".webp",
+    ".pgm",
+)
+
+
+def is_image_file(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` names an image by its suffix (any case); not whether it exists."""
+    return Path(path).suffix.lower() in IMAGE_SUFFIXES
+
+
+def is_int(value: Any) -> bool:
+    """An integer read from a file (JSON, TOML), not a bool."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def is_number(value: Any) -> bool:
+    """A finite number read from a file (JSON, TOML), not a bool."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def read_text(
+    path: str | os.PathLike[str],
+    what: str,
+    error: type[Exception] = OSError,
+    *,
+    encoding: str = "utf-8",
+) -> str:
+    """The file's text, or ``error`` naming the file and ``what`` it is: "PATH: WHAT not
+    found", "PATH: cannot read WHAT: REASON" (a folder, no permission, not UTF-8)."""
+    text = read_text_if_exists(path, what, error, encoding=encoding)
+    if text is None:
+        raise error(f"{Path(path)}: {what} not found")
+    return text
+
+
+def read_text_if_exists(
+    path: str | os.PathLike[str],
+    what: str,
+    error: type[Exception] = OSError,
+    *,
+    encoding: str = "utf-8",
+) -> str | None:
+    """:func:`read_text`, but ``None`` when there is no such file."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding=encoding)
+    except FileNotFoundError:
+        return None
+    except UnicodeDecodeError:
+        raise error(f"{p}: cannot read {what}: not UTF-8 text") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read {what}: {exc.strerror or exc}") from None
 
 
 def _new_file_mode(target: Path) -> int:

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from sorter_gui import paths
-from sorter_gui.fileio import atomic_write_text
+from sorter_gui.fileio import atomic_write_text, read_text_if_exists
 
 MIN_LENGTH = 4
 MAX_FAILURES = 5
@@ -80,8 +80,11 @@ class EngineerSecret:
         atomic_write_text(self.path, json.dumps(record, indent=2) + "\n", mode=0o600)
 
     def _record(self) -> tuple[bytes, bytes, int, int, int]:
+        text = read_text_if_exists(self.path, "engineer PIN file", RoleError)
+        if text is None:
+            raise RoleError("no engineer PIN is set yet")
         try:
-            data = json.loads(self.path.read_text(encoding="utf-8"))
+            data = json.loads(text)
             if data.get("kdf") != "scrypt" or data.get("version") != 1:
                 raise ValueError("expected version 1, kdf scrypt")
             return (
@@ -91,9 +94,7 @@ class EngineerSecret:
                 int(data["r"]),
                 int(data["p"]),
             )
-        except FileNotFoundError:
-            raise RoleError("no engineer PIN is set yet") from None
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
             raise RoleError(
                 f"{self.path}: the engineer PIN file cannot be read ({exc}); delete it to set a"
                 " new PIN at the next start"

@@ -39,6 +39,7 @@ from sorter_gui.calibration.store import (
     save_calibration,
 )
 from sorter_gui.cli_common import finite, number, positive
+from sorter_gui.fileio import read_text
 from sorter_gui.log import setup_logging
 
 log = logging.getLogger(__name__)
@@ -128,11 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _read_points(path: Path) -> dict[str, Any]:
+    text = read_text(path, "points file", UsageError)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError(f"{path}: points file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise UsageError(f"{path}: cannot read points file: {exc}") from None
     if not isinstance(data, dict) or not isinstance(data.get("pairs"), list):
         raise UsageError(f"{path}: key 'pairs': expected a list of {{pixel, arm}} objects")

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
-from sorter_gui.fileio import atomic_write_json
+from sorter_gui.fileio import atomic_write_json, read_text
 
 log = logging.getLogger(__name__)
 
@@ -171,11 +171,10 @@ def save_lens(path: str | Path, lens: LensModel) -> Path:
 def load_lens(path: str | Path) -> LensModel:
     """Read a lens model written by :func:`save_lens`; errors name the file and key."""
     p = Path(path)
+    text = read_text(p, "lens file", LensCalibrationError)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise LensCalibrationError(f"{p}: lens file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise LensCalibrationError(f"{p}: cannot read lens file: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != LENS_FORMAT:
         raise LensCalibrationError(f"{p}: key 'format': expected {LENS_FORMAT!r}")

@@ -25,7 +25,7 @@ from sorter_gui.calibration.fit import MIN_POINTS, PlanarFit, leave_one_out
 from sorter_gui.calibration.lens import LensModel
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.config import format_validation_error
-from sorter_gui.fileio import atomic_write_text
+from sorter_gui.fileio import atomic_write_text, read_text
 
 log = logging.getLogger(__name__)
 
@@ -233,12 +233,7 @@ def save_calibration(path: str | Path, cal: Calibration) -> Path:
 
 
 def _read(p: Path) -> Any:
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise CalibrationFileError(f"{p}: calibration file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationFileError(f"{p}: cannot read calibration file: {exc}") from None
+    text = read_text(p, "calibration file", CalibrationFileError)
     if p.suffix.lower() == ".toml":
         try:
             return tomllib.loads(text)

@@ -12,7 +12,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, ValidationError
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from sorter_gui.fileio import atomic_write_text
+from sorter_gui.fileio import atomic_write_text, read_text
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -54,12 +54,7 @@ def parse_model(data: Any, model: type[M], source: str) -> M:
 def load_toml(path: str | Path, model: type[M]) -> M:
     """Read a TOML file and validate it against ``model``."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: configuration file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p}: cannot read configuration file: {exc}") from None
+    text = read_text(p, "configuration file", ConfigError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -18,11 +18,11 @@ from typing import Any
 import cv2
 import numpy as np
 
+from sorter_gui.fileio import IMAGE_SUFFIXES, is_image_file
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 
 log = logging.getLogger(__name__)
 
-IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm"})
 VIDEO_SUFFIXES = frozenset({".avi", ".mp4", ".mkv", ".mov", ".m4v", ".mpg", ".mpeg", ".webm"})
 
 
@@ -37,7 +37,7 @@ def natural_key(path: Path) -> list[object]:
 
 def list_images(folder: Path) -> list[Path]:
     return sorted(
-        (p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES),
+        (p for p in folder.iterdir() if p.is_file() and is_image_file(p)),
         key=natural_key,
     )
 
@@ -156,7 +156,7 @@ class FolderCamera(Camera):
                     f"{', '.join(sorted(IMAGE_SUFFIXES))})"
                 )
             return _ImageSequence(paths)
-        if src.suffix.lower() in IMAGE_SUFFIXES:
+        if is_image_file(src):
             return _ImageSequence([src])
         if src.suffix.lower() in VIDEO_SUFFIXES:
             return _VideoSequence(src)

@@ -33,7 +33,7 @@ from sorter_gui.domain.catalogue import (
     part_name_key,
     rgb_to_hex,
 )
-from sorter_gui.fileio import atomic_write_text
+from sorter_gui.fileio import atomic_write_text, read_text
 
 BinMM = tuple[float, float, float]
 
@@ -148,11 +148,10 @@ class TeachCatalogue:
 
     @classmethod
     def load(cls, path: Path) -> TeachCatalogue:
+        text = read_text(path, "catalogue file", CatalogueError)
         try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise CatalogueError(f"{path}: catalogue file not found") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
             raise CatalogueError(f"{path}: cannot be read as TOML: {exc}") from None
         raw = data.get("parts", [])
         if not isinstance(raw, list):

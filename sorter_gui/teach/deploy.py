@@ -24,7 +24,7 @@ from typing import Any
 
 from sorter_gui.config import AppConfig, BinConfig, ConfigError, PartConfig, parse_model
 from sorter_gui.domain.catalogue import CatalogueError, rgb_to_hex
-from sorter_gui.fileio import atomic_write_bytes, atomic_write_json
+from sorter_gui.fileio import atomic_write_bytes, atomic_write_json, read_text_if_exists
 from sorter_gui.teach.catalogue import TeachCatalogue
 from sorter_gui.user_config import save_config
 
@@ -141,12 +141,13 @@ class DeployHistory:
         self.path = path
 
     def entries(self) -> list[dict[str, Any]]:
-        try:
-            data = json.loads(self.path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
+        text = read_text_if_exists(self.path, "deploy history", DeployError)
+        if text is None:
             return []
-        except (OSError, ValueError) as exc:
-            raise DeployError(f"{self.path}: cannot be read ({exc})") from None
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise DeployError(f"{self.path}: cannot read deploy history: {exc}") from None
         return data if isinstance(data, list) else []
 
     def write(self, entries: list[dict[str, Any]]) -> None:

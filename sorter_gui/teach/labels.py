@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from sorter_gui.domain.angles import direction_of_angle
+from sorter_gui.fileio import read_text_if_exists
 from sorter_gui.vision.formats.rbox import RBox
 
 VERSION = 1
@@ -173,12 +174,9 @@ class LabelStore:
     def load(self, image: str, width: int, height: int) -> ImageLabels:
         """The image's labels; none yet is an empty, incomplete set."""
         path = self.path_for(image)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
+        text = read_text_if_exists(path, "label file", LabelFileError)
+        if text is None:
             return ImageLabels(image, width, height)
-        except (OSError, UnicodeDecodeError) as exc:
-            raise LabelFileError(f"{path}: cannot be read: {exc}") from None
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:

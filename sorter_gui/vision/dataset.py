@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from sorter_gui.domain.angles import axial_difference
-from sorter_gui.fileio import atomic_write_bytes, atomic_write_json
+from sorter_gui.fileio import atomic_write_bytes, atomic_write_json, read_text
 from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS, direction_of_angle
 from sorter_gui.vision.formats.rbox import RBox
 
@@ -188,16 +188,13 @@ class CocoDataset:
         """Read ``directory/annotations.json`` (or a path to the JSON file itself)."""
         path = Path(directory)
         json_path = path if path.suffix.lower() == ".json" else path / ANNOTATIONS_FILE
-        if not json_path.is_file():
-            raise DatasetError(f"{json_path}: annotation file not found")
+        text = read_text(json_path, "annotation file", DatasetError)
         try:
-            data = json.loads(json_path.read_text(encoding="utf-8"))
+            data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise DatasetError(
                 f"{json_path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
             ) from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise DatasetError(f"{json_path}: cannot read: {exc}") from None
         dataset = cls.from_dict(data, source=str(json_path), root=json_path.parent)
         if validate:
             dataset.validate(check_files=check_files, source=str(json_path))

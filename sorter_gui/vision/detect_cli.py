@@ -20,7 +20,8 @@ import cv2
 
 from sorter_gui import cli_common
 from sorter_gui.cli_common import integer, probability
-from sorter_gui.vision.dataset import ANNOTATIONS_FILE, IMAGE_SUFFIXES, CocoDataset, DatasetError
+from sorter_gui.fileio import IMAGE_SUFFIXES, is_image_file
+from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, DatasetError
 from sorter_gui.vision.detection import Detector
 from sorter_gui.vision.results import detection_to_result, save_results
 
@@ -94,7 +95,7 @@ def make_detector(args: argparse.Namespace) -> Detector:
 def list_inputs(path: Path) -> list[tuple[int, Path]]:
     """(image_id, file) for an image, a dataset folder or a plain folder of images."""
     if path.is_file():
-        if path.suffix.lower() not in IMAGE_SUFFIXES:
+        if not is_image_file(path):
             raise InputError(f"{path}: not an image file (expected one of {IMAGE_SUFFIXES})")
         return [(1, path)]
     if not path.is_dir():
@@ -102,7 +103,7 @@ def list_inputs(path: Path) -> list[tuple[int, Path]]:
     if (path / ANNOTATIONS_FILE).is_file():
         dataset = CocoDataset.load(path)
         return [(e.id, dataset.image_path(e)) for e in dataset.images]
-    files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    files = sorted(p for p in path.iterdir() if is_image_file(p))
     if not files:
         raise InputError(f"{path}: the folder holds no images")
     return list(enumerate(files, start=1))

@@ -5,12 +5,11 @@
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from sorter_gui.fileio import atomic_write_json
+from sorter_gui.fileio import atomic_write_json, is_int, is_number, read_text
 from sorter_gui.vision.detection import CATEGORIES, NUM_DIRECTIONS, Detection
 
 
@@ -91,29 +90,29 @@ def check_results(
             if key not in raw:
                 raise PredictionsError(f"{where}: '{key}' is missing")
         image_id, category_id, direction = raw["image_id"], raw["category_id"], raw["direction"]
-        if not _is_int(image_id):
+        if not is_int(image_id):
             raise PredictionsError(f"{where}: 'image_id' must be an integer (got {image_id!r})")
         if known is not None and image_id not in known:
             raise PredictionsError(f"{where}: image_id {image_id} is not in the dataset")
-        if not _is_int(category_id) or not 1 <= category_id <= categories:
+        if not is_int(category_id) or not 1 <= category_id <= categories:
             raise PredictionsError(
                 f"{where}: 'category_id' must be 1..{categories} (got {category_id!r})"
             )
-        if not _is_int(direction) or not 0 <= direction < NUM_DIRECTIONS:
+        if not is_int(direction) or not 0 <= direction < NUM_DIRECTIONS:
             raise PredictionsError(f"{where}: 'direction' must be 0..3 (got {direction!r})")
         bbox = raw["bbox"]
         if (
             not isinstance(bbox, list | tuple)
             or len(bbox) != 4
-            or not all(_is_number(v) for v in bbox)
+            or not all(is_number(v) for v in bbox)
             or bbox[2] < 0
             or bbox[3] < 0
         ):
             raise PredictionsError(f"{where}: 'bbox' must be [x, y, w >= 0, h >= 0] (got {bbox!r})")
-        if not _is_number(raw["score"]):
+        if not is_number(raw["score"]):
             raise PredictionsError(f"{where}: 'score' must be a finite number")
         angle = raw.get("angle")
-        if angle is not None and not _is_number(angle):
+        if angle is not None and not is_number(angle):
             raise PredictionsError(f"{where}: 'angle' must be a finite number (got {angle!r})")
         checked.append(dict(raw))
     return checked
@@ -123,26 +122,15 @@ def load_results(
     path: str | Path, *, image_ids: Iterable[int] | None = None, categories: int = len(CATEGORIES)
 ) -> list[dict[str, Any]]:
     p = Path(path)
+    text = read_text(p, "predictions file", PredictionsError)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise PredictionsError(f"{p}: predictions file not found") from None
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise PredictionsError(
             f"{p}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
         ) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PredictionsError(f"{p}: cannot read: {exc}") from None
     return check_results(data, image_ids=image_ids, source=str(p), categories=categories)
 
 
 def save_results(path: str | Path, results: Sequence[Mapping[str, Any]]) -> Path:
     return atomic_write_json(path, [dict(r) for r in results], indent=None)
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from sorter_gui.fileio import atomic_write_json
+from sorter_gui.fileio import atomic_write_json, is_number
 from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, ImageEntry
 from sorter_gui.vision.formats.jsonfile import line_of, load_json
 from sorter_gui.vision.formats.labels import (
@@ -37,7 +37,6 @@ from sorter_gui.vision.formats.labels import (
     SourceSet,
     find_image,
     image_size,
-    is_number,
     where,
 )
 from sorter_gui.vision.formats.rbox import RBox

@@ -13,8 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sorter_gui.fileio import read_text
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.formats.labels import (
+    LabelError,
     SourceImage,
     SourceLabel,
     SourceSet,
@@ -71,9 +73,9 @@ def _image(path: Path, txt: Path | None, found: SourceSet) -> SourceImage | None
 
 def _read_labels(txt: Path, found: SourceSet) -> list[SourceLabel]:
     try:
-        lines = txt.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        found.problems.append(f"{txt}: cannot read: {exc}")
+        lines = read_text(txt, "label file", LabelError).splitlines()
+    except LabelError as exc:
+        found.problems.append(str(exc))
         return []
     labels = []
     for line_no, line in enumerate(lines, start=1):

@@ -15,6 +15,7 @@ import json.scanner
 from pathlib import Path
 from typing import Any
 
+from sorter_gui.fileio import read_text
 from sorter_gui.vision.formats.labels import LabelError
 
 
@@ -54,10 +55,4 @@ def loads(text: str, source: str) -> Any:
 
 
 def load_json(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise LabelError(f"{path}: not UTF-8 text") from None
-    except OSError as exc:
-        raise LabelError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    return loads(text, str(path))
+    return loads(read_text(path, "label file", LabelError, encoding="utf-8-sig"), str(path))

@@ -23,6 +23,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from sorter_gui.fileio import is_number
 from sorter_gui.vision.formats.jsonfile import line_of, load_json
 from sorter_gui.vision.formats.labels import (
     LabelError,
@@ -31,7 +32,6 @@ from sorter_gui.vision.formats.labels import (
     SourceSet,
     find_image,
     image_size,
-    is_number,
     where,
 )
 from sorter_gui.vision.formats.rbox import RBox

@@ -18,11 +18,11 @@ from typing import Any
 
 import cv2
 
+from sorter_gui.fileio import is_image_file
 from sorter_gui.vision.dataset import BOX_SLACK_PX, DatasetError
 from sorter_gui.vision.formats.rbox import RBox
 
 #: Image files the readers pick up (what OpenCV decodes).
-READ_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
 
 class LabelError(DatasetError):
@@ -103,9 +103,7 @@ def find_image(name: str, search: Sequence[Path]) -> Path | None:
 
 def images_in(folder: Path, *, recursive: bool = True) -> list[Path]:
     pattern = "**/*" if recursive else "*"
-    return sorted(
-        p for p in folder.glob(pattern) if p.is_file() and p.suffix.lower() in READ_SUFFIXES
-    )
+    return sorted(p for p in folder.glob(pattern) if p.is_file() and is_image_file(p))
 
 
 def number(text: str) -> float | None:
@@ -114,10 +112,6 @@ def number(text: str) -> float | None:
     except ValueError:
         return None
     return value if math.isfinite(value) else None
-
-
-def is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def finish_label(label: SourceLabel, width: int, height: int) -> tuple[dict[str, Any] | None, str]:

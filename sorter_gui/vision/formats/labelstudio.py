@@ -25,6 +25,7 @@ from urllib.parse import unquote
 
 import numpy as np
 
+from sorter_gui.fileio import is_number
 from sorter_gui.vision.formats.jsonfile import LineDict, line_of, load_json
 from sorter_gui.vision.formats.labels import (
     LabelError,
@@ -33,7 +34,6 @@ from sorter_gui.vision.formats.labels import (
     SourceSet,
     find_image,
     image_size,
-    is_number,
     where,
 )
 from sorter_gui.vision.formats.rbox import RBox

@@ -23,8 +23,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from sorter_gui.fileio import read_text
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.formats.labels import (
+    LabelError,
     SourceImage,
     SourceLabel,
     SourceSet,
@@ -102,15 +104,15 @@ def _read_config(
     config: Path, found: SourceSet, names_arg: Sequence[str] | None
 ) -> tuple[list[str] | None, dict[str, list[Path]]]:
     try:
-        text = config.read_text(encoding="utf-8")
+        text = read_text(config, "dataset config", LabelError)
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
         found.problems.append(f"{config}{line}: not valid YAML ({getattr(exc, 'problem', exc)})")
         return None, {}
-    except (OSError, UnicodeDecodeError) as exc:
-        found.problems.append(f"{config}: cannot read: {exc}")
+    except LabelError as exc:
+        found.problems.append(str(exc))
         return None, {}
     if not isinstance(data, dict):
         found.problems.append(f"{config}:1: expected a mapping with train, val and names")
@@ -241,9 +243,9 @@ def _read_labels(
     txt: Path, size: tuple[int, int], found: SourceSet, obb: bool, names: list[str]
 ) -> list[SourceLabel]:
     try:
-        lines = txt.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        found.problems.append(f"{txt}: cannot read: {exc}")
+        lines = read_text(txt, "label file", LabelError).splitlines()
+    except LabelError as exc:
+        found.problems.append(str(exc))
         return []
     w, h = size
     labels = []
