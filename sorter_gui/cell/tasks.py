@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from sorter_gui.calibration.mapping import PlanarMapping
-from sorter_gui.domain.arm import PickParams, Pose
+from sorter_gui.domain.arm import Pose
 from sorter_gui.vision.detection import DIRECTION_DEGREES, Detection
 
 Point3 = tuple[float, float, float]
@@ -95,14 +95,6 @@ def tasks_from_detections(
             )
         )
     return tasks
-
-
-def pick_params(
-    table_z_mm: float, approach_z_mm: float, drop_z_mm: float, dwell_s: float
-) -> PickParams:
-    return PickParams(
-        grip_z_mm=table_z_mm, approach_z_mm=approach_z_mm, drop_z_mm=drop_z_mm, dwell_s=dwell_s
-    )
 
 
 def remaining_near(

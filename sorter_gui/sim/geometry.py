@@ -55,16 +55,9 @@ class CameraMount:
     def geometry(self, width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT) -> CameraGeometry:
         return CameraGeometry(self, width, height)
 
-    def camera_axes(self, xy: ArrayLike) -> np.ndarray:
-        """Table (x, y) mm → camera-aligned metric coordinates (mm along image u, v), no tilt."""
-        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        a = -(p[:, 1] - self.center_mm[1])
-        b = -(p[:, 0] - self.center_mm[0])
-        c, s = math.cos(math.radians(self.rotation_deg)), math.sin(math.radians(self.rotation_deg))
-        # rotation CCW on screen (v points down, so the screen rotation has -s in the u row)
-        return np.column_stack([c * a + s * b, -s * a + c * b])
-
     def table_from_camera_axes(self, eu_ev: ArrayLike) -> np.ndarray:
+        """Camera-aligned metric coordinates (mm along image u, v, no tilt) → table (x, y) mm;
+        the rotation is CCW on screen."""
         q = np.asarray(eu_ev, dtype=np.float64).reshape(-1, 2)
         c, s = math.cos(math.radians(self.rotation_deg)), math.sin(math.radians(self.rotation_deg))
         a = c * q[:, 0] - s * q[:, 1]

@@ -46,26 +46,6 @@ def detections_to_results(
     ]
 
 
-def result_to_detection(result: Mapping[str, Any]) -> Detection:
-    x, y, w, h = (float(v) for v in result["bbox"])
-    angle = result.get("angle")
-    if angle is None:
-        return Detection(
-            (x, y, x + w, y + h),
-            int(result["category_id"]) - 1,
-            int(result["direction"]),
-            float(result["score"]),
-        )
-    return Detection(
-        box_xyxy=(x, y, x + w, y + h),
-        category=int(result["category_id"]) - 1,
-        direction=int(result["direction"]),
-        score=float(result["score"]),
-        angle_deg=float(angle),
-        angle_confidence=float(result.get("angle_confidence", 1.0)),
-    )
-
-
 def check_results(
     results: Any,
     *,

@@ -239,10 +239,6 @@ class PickTable(QTableWidget):
         if status == "picking":
             self.scrollToItem(item)
 
-    def status_of(self, part: str) -> str | None:
-        row = self._rows.get(part)
-        return None if row is None else self.item(row, len(COLUMNS) - 1).text()
-
 
 class PlanPanel(QWidget):
     compare_requested = Signal()

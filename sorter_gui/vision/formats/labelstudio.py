@@ -41,10 +41,6 @@ from sorter_gui.vision.formats.rbox import RBox
 _UPLOAD_PREFIX = re.compile(r"^[0-9a-f]{8}-(.+)$")
 
 
-def is_label_studio(data: Any) -> bool:
-    return isinstance(data, list) and all(isinstance(t, dict) for t in data[:5])
-
-
 def read_label_studio(source: Path, image_dirs: Sequence[Path] = ()) -> SourceSet:
     found = SourceSet("label-studio")
     try:
