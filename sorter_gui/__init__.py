@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from sorter_gui.version import version
+
 
 def __getattr__(name: str) -> str:
     if name == "__version__":  # one version source: the package metadata
-        from sorter_gui.version import version
-
         return version()
     raise AttributeError(f"module 'sorter_gui' has no attribute {name!r}")

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from sorter_gui import paths
+from sorter_gui.log import setup_logging
 from sorter_gui.version import version
 
 EXIT_USAGE = 2
@@ -181,8 +182,6 @@ def start_logging(
     by_default: bool = False,
 ) -> Path | None:
     """Set up logging from the common options; the log file's path (or None)."""
-    from sorter_gui.log import setup_logging
-
     path = log_file(args, program, by_default)
     setup_logging(log_level(args, default_level), path)
     return path

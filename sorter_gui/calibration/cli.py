@@ -29,7 +29,12 @@ from sorter_gui.calibration.fit import (
     CalibrationError,
     fit_planar,
 )
-from sorter_gui.calibration.lens import LensCalibrationError, calibrate_from_images, load_lens
+from sorter_gui.calibration.lens import (
+    LensCalibrationError,
+    calibrate_from_images,
+    load_lens,
+    save_lens,
+)
 from sorter_gui.calibration.store import (
     ArmIdentity,
     CalibrationFileError,
@@ -248,7 +253,6 @@ def _lens(args: argparse.Namespace) -> int:
         images.append(image)
     if args.square_mm <= 0:
         raise UsageError(f"--square-mm must be > 0, got {args.square_mm}")
-    from sorter_gui.calibration.lens import save_lens
 
     model = calibrate_from_images(images, args.pattern, args.square_mm)
     save_lens(args.out, model)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import threading
@@ -11,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from sorter_gui.calibration.lens import LensModel
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 from sorter_gui.sim.geometry import CameraGeometry
@@ -139,18 +139,14 @@ class SimCamera(Camera):
 
     def mapping(self) -> PlanarMapping:
         """The exact pixel → table mapping of this camera at its resolution, with the world's
-        gripper mounting offset. With lens distortion on, the lens model is attached when
-        PlanarMapping supports one; otherwise the homography alone (distortion ignored)."""
-        fields = {f.name for f in dataclasses.fields(PlanarMapping)}
-        if self.geometry.mount.has_distortion and "lens" in fields:
-            from sorter_gui.calibration.lens import LensModel
-
+        gripper mounting offset and, with lens distortion on, the lens model."""
+        lens = None
+        if self.geometry.mount.has_distortion:
             lens = LensModel(
                 self.geometry.camera_matrix,
                 self.geometry.dist_coeffs,
                 (self.width, self.height),
             )
-            return PlanarMapping(  # type: ignore[call-arg]
-                self.geometry.pixel_to_table_h, self.world.gripper_offset_deg, lens=lens
-            )
-        return PlanarMapping(self.geometry.pixel_to_table_h, self.world.gripper_offset_deg)
+        return PlanarMapping(
+            self.geometry.pixel_to_table_h, self.world.gripper_offset_deg, lens=lens
+        )

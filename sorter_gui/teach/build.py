@@ -20,6 +20,7 @@ from sorter_gui.domain.angles import DIRECTION_DEGREES
 from sorter_gui.teach.captures import CapturedFrame, CaptureFolder
 from sorter_gui.teach.labels import ImageLabels, LabelBox, LabelStore
 from sorter_gui.vision.dataset import CocoDataset
+from sorter_gui.vision.formats.convert import export_labels, import_labels
 from sorter_gui.vision.formats.rbox import RBox, rbox_for_bbox
 
 
@@ -153,8 +154,6 @@ def export_project(
     folder: CaptureFolder, store: LabelStore, parts: Sequence[str], fmt: str, out: Path
 ) -> list[str]:
     """The complete images in another tool's format (``sorter-dataset export``'s formats)."""
-    from sorter_gui.vision.formats.convert import export_labels
-
     items = complete_frames(folder, store)
     if not items:
         raise BuildError("no image is marked complete: nothing to export")
@@ -176,8 +175,6 @@ def import_into_project(
 ) -> Imported:
     """Read labels from another tool (``sorter-dataset import``'s formats) and add their
     images to the captures, each marked complete, every box as the tool drew it."""
-    from sorter_gui.vision.formats.convert import import_labels
-
     folder.project.root.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=".import-", dir=folder.project.root) as tmp:
         report = import_labels(source, Path(tmp) / "data", fmt=fmt)

@@ -23,6 +23,7 @@ from typing import Protocol
 from sorter_gui.config import AppConfig, ConfigError
 from sorter_gui.domain.catalogue import CatalogueError
 from sorter_gui.teach.catalogue import BinMM, TeachCatalogue, TeachPart
+from sorter_gui.teach.deploy import DeployError, with_parts
 from sorter_gui.user_config import save_config
 
 log = logging.getLogger(__name__)
@@ -112,8 +113,6 @@ class CellConfigCatalogue:
     def _cell_config(self, side: CellSide, catalogue: TeachCatalogue) -> AppConfig | None:
         """The cell's config with the colours and bins edited here, or None when nothing the
         cell uses changed."""
-        from sorter_gui.teach.deploy import DeployError, with_parts
-
         merged = []
         for mine in side.parts:
             edited = catalogue.part(mine.name) if mine.name in catalogue else mine

@@ -28,14 +28,14 @@ def read_run_record(folder: Path) -> dict[str, Any]:
 def model_parts(path: Path) -> tuple[str, ...]:
     """The parts of the checkpoint at ``path``, in class order (``CheckpointError``, a
     ``ValueError``, for a file that is not a checkpoint)."""
-    from sorter_gui.vision.diffddet.checkpoint import read_catalogue
+    from sorter_gui.vision.diffddet.checkpoint import read_catalogue  # deferred: imports torch
 
     return read_catalogue(path).parts
 
 
 def recorded_validation(path: Path) -> float | None:
     """The validation mAP50 (category x direction) the checkpoint records, if any."""
-    from sorter_gui.vision.diffddet.checkpoint import read_checkpoint
+    from sorter_gui.vision.diffddet.checkpoint import read_checkpoint  # deferred: imports torch
 
     val = read_checkpoint(path).get("meta", {}).get("val", {})
     value = val.get("category_direction_map50") if isinstance(val, dict) else None

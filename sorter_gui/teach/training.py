@@ -100,7 +100,7 @@ def run_config(init: Path, settings: TrainSettings, with_model: bool = True) -> 
     }
     if not with_model:
         return {"train": train}
-    from sorter_gui.vision.diffddet.checkpoint import read_checkpoint
+    from sorter_gui.vision.diffddet.checkpoint import read_checkpoint  # deferred: imports torch
 
     payload = read_checkpoint(init)
     model = dict(payload["model_config"])

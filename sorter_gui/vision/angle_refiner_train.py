@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from sorter_gui.fileio import atomic_write_bytes
+from sorter_gui.log import setup_logging
 from sorter_gui.vision.angle_refiner import (
     FORMAT,
     AngleRefiner,
@@ -200,8 +201,6 @@ def save_refiner(path: str | Path, model: AngleRefiner, meta: dict[str, Any]) ->
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from sorter_gui.log import setup_logging
-
     ap = argparse.ArgumentParser(
         prog="python -m sorter_gui.vision.angle_refiner_train",
         description="Train the angle refiner on datasets whose labels carry angles.",

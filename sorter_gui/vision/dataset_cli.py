@@ -21,6 +21,7 @@ from sorter_gui import cli_common
 from sorter_gui.cli_common import integer
 from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, DatasetError
 from sorter_gui.vision.detection import NUM_DIRECTIONS
+from sorter_gui.vision.draw import save_contact_sheet
 from sorter_gui.vision.formats.convert import (
     EXPORT_FORMATS,
     IMPORT_FORMATS,
@@ -225,8 +226,6 @@ def summary(dataset: CocoDataset, where: Path) -> str:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from sorter_gui.vision.draw import save_contact_sheet
-
     if args.out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
         return fail(f"{args.out}: the contact sheet must be a .png or .jpg file")
     cli_common.output_file(args.out, "--out")

@@ -21,8 +21,10 @@ import cv2
 from sorter_gui import cli_common
 from sorter_gui.cli_common import integer, probability
 from sorter_gui.fileio import IMAGE_SUFFIXES, is_image_file
-from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, DatasetError
+from sorter_gui.vision.classic import ClassicDetector
+from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, DatasetError, write_image
 from sorter_gui.vision.detection import Detector
+from sorter_gui.vision.draw import draw_detections
 from sorter_gui.vision.results import detection_to_result, save_results
 
 PROG = "sorter-detect"
@@ -73,7 +75,7 @@ def make_detector(args: argparse.Namespace) -> Detector:
         if not args.model.is_file():
             raise InputError(f"{args.model}: model file not found")
         try:
-            from sorter_gui.vision.diffddet import load_detector
+            from sorter_gui.vision.diffddet import load_detector  # deferred: imports torch
         except ImportError as exc:
             raise InputError(f"the DiffDDet detector is not available: {exc}") from None
         threshold = 0.5 if args.score_threshold is None else args.score_threshold
@@ -86,8 +88,6 @@ def make_detector(args: argparse.Namespace) -> Detector:
             raise InputError(
                 message if str(args.model) in message else f"{args.model}: {message}"
             ) from None
-    from sorter_gui.vision.classic import ClassicDetector
-
     threshold = 0.0 if args.score_threshold is None else args.score_threshold
     return ClassicDetector(score_threshold=threshold)
 
@@ -116,8 +116,6 @@ def run(args: argparse.Namespace) -> int:
         cli_common.output_dir(args.draw, "--draw")
     inputs = list_inputs(args.input)
     detector = make_detector(args)
-    from sorter_gui.vision.draw import draw_detections
-
     results = []
     elapsed = 0.0
     for image_id, file in inputs:
@@ -140,8 +138,6 @@ def run(args: argparse.Namespace) -> int:
                     f" {y1:.0f}]{angle}"
                 )
         if args.draw is not None:
-            from sorter_gui.vision.dataset import write_image
-
             drawn = draw_detections(image, detections, names=detector.part_names)
             write_image(args.draw / f"{file.stem}.png", drawn)
     if args.json is not None:
