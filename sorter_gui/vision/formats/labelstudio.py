@@ -25,6 +25,7 @@ from urllib.parse import unquote
 
 import numpy as np
 
+from sorter_gui.fileio import is_number
 from sorter_gui.vision.formats.jsonfile import LineDict, line_of, load_json
 from sorter_gui.vision.formats.labels import (
     LabelError,
@@ -33,16 +34,11 @@ from sorter_gui.vision.formats.labels import (
     SourceSet,
     find_image,
     image_size,
-    is_number,
     where,
 )
 from sorter_gui.vision.formats.rbox import RBox
 
 _UPLOAD_PREFIX = re.compile(r"^[0-9a-f]{8}-(.+)$")
-
-
-def is_label_studio(data: Any) -> bool:
-    return isinstance(data, list) and all(isinstance(t, dict) for t in data[:5])
 
 
 def read_label_studio(source: Path, image_dirs: Sequence[Path] = ()) -> SourceSet:
