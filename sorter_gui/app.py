@@ -74,6 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except cli_common.UsageError as exc:
         return cli_common.fail(PROG, exc)
     setup_logging(cli_common.log_level(args, logging.INFO), log_file)
+    # deferred: Qt and the window load once the arguments are good (--help answers without them)
     from PySide6.QtCore import QByteArray, QSettings, QTimer
     from PySide6.QtWidgets import QApplication
 
@@ -82,6 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from sorter_gui.config import ConfigError
     from sorter_gui.user_config import load_config
     from sorter_gui.widgets.main_window import MainWindow
+    from sorter_gui.widgets.resume_prompt import ResumePrompt
     from sorter_gui.widgets.roles import install_roles
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
@@ -114,8 +116,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         window.resize(1500, 950)
     app.aboutToQuit.connect(lambda: settings.setValue("geometry", window.saveGeometry()))
     window.show()
-    from sorter_gui.widgets.resume_prompt import ResumePrompt
-
     resume_prompt = ResumePrompt(services.job, window)
     resume_prompt.offer()
 

@@ -19,7 +19,8 @@ from sorter_gui.cell.detector_service import DetectorService
 from sorter_gui.cell.threads import start_worker, stop_thread
 from sorter_gui.config import DetectorConfig
 from sorter_gui.teach.compare import Comparison, score_model
-from sorter_gui.teach.models import detector_parts
+from sorter_gui.teach.models import detector_parts, model_parts
+from sorter_gui.vision.dataset import CocoDataset
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +52,7 @@ class EvaluationWorker(QObject):
     @Slot(object)
     def run(self, job: EvaluationJob) -> None:
         try:
-            from sorter_gui.teach.models import model_parts
-            from sorter_gui.vision.dataset import CocoDataset
+            # deferred: torch loads only when a model is scored
             from sorter_gui.vision.diffddet import load_detector
 
             dataset = CocoDataset.load(job.val)

@@ -27,6 +27,7 @@ from sorter_gui.cli_common import integer, number
 from sorter_gui.config import CameraConfig, ConfigError
 from sorter_gui.fileio import atomic_write_bytes, atomic_write_text
 from sorter_gui.hardware.camera import Camera, CameraDisconnected, CameraError, Frame
+from sorter_gui.hardware.camera_factory import make_camera
 
 log = logging.getLogger(__name__)
 
@@ -119,6 +120,7 @@ def _camera_config(args: argparse.Namespace) -> CameraConfig:
 
 
 def _basler_settings(args: argparse.Namespace, config: CameraConfig) -> Any:
+    # deferred: pypylon loads only for a Basler camera
     from sorter_gui.hardware.basler import BaslerSettings, load_settings
 
     overrides: dict[str, Any] = {}
@@ -137,7 +139,6 @@ def _basler_settings(args: argparse.Namespace, config: CameraConfig) -> Any:
 
 
 def make_cli_camera(args: argparse.Namespace) -> Camera:
-    from sorter_gui.hardware.camera_factory import make_camera
 
     if args.backend == "folder" and args.folder is None:
         raise UsageError("--backend folder needs --folder DIR (a folder of images or a video)")
@@ -155,6 +156,7 @@ def make_cli_camera(args: argparse.Namespace) -> Camera:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
+    # deferred: pypylon loads only for a Basler camera
     from sorter_gui.hardware.basler import list_devices
 
     devices = list_devices()
@@ -181,6 +183,7 @@ def _environment() -> dict[str, Any]:
 
     from pypylon import pylon
 
+    # deferred: pypylon loads only for a Basler camera
     from sorter_gui.hardware.basler import list_devices
 
     return {

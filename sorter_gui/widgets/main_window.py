@@ -5,7 +5,6 @@ It only wires cell services to panels; the services are built and owned by ``app
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 import math
 from typing import Any
@@ -30,6 +29,7 @@ from sorter_gui.cell.tasks import PickTask
 from sorter_gui.config import AppConfig, ConfigError
 from sorter_gui.planning import GenerationStats, PlanProblem, PlanResult
 from sorter_gui.widgets.arm_panel import ArmPanel
+from sorter_gui.widgets.calibration_dialog import CalibrationDialog
 from sorter_gui.widgets.history_view import HistoryView
 from sorter_gui.widgets.job_panel import JobPanel
 from sorter_gui.widgets.live_view import LiveView
@@ -112,9 +112,6 @@ class MainWindow(QMainWindow):
         tools = self.menuBar().addMenu("&Tools")
         self.calibrate_action = QAction("&Calibrate camera to arm…", self)
         self.calibrate_action.triggered.connect(self.open_calibration)
-        self.calibrate_action.setEnabled(
-            importlib.util.find_spec("sorter_gui.widgets.calibration_dialog") is not None
-        )
         tools.addAction(self.calibrate_action)
         self.compare_action = QAction("Run the &GAs again on the shown round", self)
         self.compare_action.triggered.connect(self.compare_planners)
@@ -339,9 +336,7 @@ class MainWindow(QMainWindow):
 
     @Slot()
     def open_calibration(self) -> None:
-        from sorter_gui.widgets import calibration_dialog
-
-        dialog = calibration_dialog.CalibrationDialog(self.services, self)
+        dialog = CalibrationDialog(self.services, self)
         dialog.finished.connect(self._show_bins)  # bins move with a new calibration
         dialog.finished.connect(dialog.deleteLater)
         show_modeless(dialog)

@@ -40,6 +40,7 @@ from sorter_gui.config import AppConfig, BinConfig, ConfigError, parse_model, re
 from sorter_gui.domain.arm import ArmLimits
 from sorter_gui.domain.catalogue import PAPER_PARTS, CatalogueError, check_catalogue
 from sorter_gui.hardware.backend import arm_backend, camera_backend
+from sorter_gui.teach.models import model_parts
 from sorter_gui.user_config import save_config
 
 log = logging.getLogger(__name__)
@@ -152,11 +153,9 @@ def semantic_problems(
 
 def _model_parts(model: Path) -> tuple[str, ...] | str:
     """The parts a checkpoint records, or why it cannot be read."""
-    from sorter_gui.vision.diffddet.checkpoint import CheckpointError, read_catalogue
-
     try:
-        return read_catalogue(model).parts
-    except CheckpointError as exc:
+        return model_parts(model)
+    except ValueError as exc:  # CheckpointError
         return str(exc)
 
 
