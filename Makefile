@@ -21,7 +21,6 @@ demo: $(VENV)/.installed
 	$(VENV)/bin/sorter-gui --sim
 
 test: $(VENV)/.installed-test
-	$(VENV)/bin/lint-imports
 	$(PY) -m pytest
 
 lint: $(VENV)/.installed-test

@@ -1,15 +1,15 @@
-"""The one import direction of shared/design.md, checked on the source itself."""
+"""The one import direction of shared/design.md: the import contracts in pyproject.toml
+(import-linter: the layers, no Qt below cell, the sim only through the registry, widgets never
+at a driver, no torch at the window's start), and what they cannot say (cell's Qt is QtCore)."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
-import pytest
+from importlinter.cli import lint_imports
 
 PACKAGE = Path(__file__).resolve().parents[1] / "sorter_gui"
-QT_ROOTS = ("PySide6", "pyqtgraph", "shiboken6", "qtpy", "PyQt5", "PyQt6")
-LIBRARIES = ("hardware", "vision", "planning", "sim", "calibration", "teach")
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -28,16 +28,6 @@ def sources(subpackage: str) -> list[Path]:
     return sorted((PACKAGE / subpackage).rglob("*.py"))
 
 
-@pytest.mark.parametrize("library", LIBRARIES)
-def test_libraries_never_import_qt_or_upper_layers(library: str) -> None:
-    for path in sources(library):
-        for module in imported_modules(path):
-            assert not module.startswith(QT_ROOTS), f"{path.relative_to(PACKAGE)} imports {module}"
-            assert not module.startswith(("sorter_gui.cell", "sorter_gui.widgets")), (
-                f"{path.relative_to(PACKAGE)} imports the upper layer {module}"
-            )
-
-
 def test_cell_uses_qtcore_only() -> None:
     for path in sources("cell"):
         for module in imported_modules(path):
@@ -50,8 +40,5 @@ def test_cell_uses_qtcore_only() -> None:
             )
 
 
-def test_widgets_do_not_talk_to_drivers() -> None:
-    drivers = ("serial", "pypylon", "sorter_gui.hardware.dobot", "sorter_gui.hardware.basler")
-    for path in sources("widgets"):
-        for module in imported_modules(path):
-            assert not module.startswith(drivers), f"{path.relative_to(PACKAGE)} imports {module}"
+def test_the_import_contracts_hold() -> None:
+    assert lint_imports(config_filename=str(PACKAGE.parent / "pyproject.toml"), no_cache=True) == 0
