@@ -25,8 +25,8 @@ import numpy as np
 
 from sorter_gui import shipped
 from sorter_gui.cell.backends import build_cell, force_sim
-from sorter_gui.cell.job import JobEvents, PickOutcome
 from sorter_gui.cell.job_cli import run_job
+from sorter_gui.cell.job_events import PickOutcome
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.config import load_app_config
 from sorter_gui.domain.angles import grasp_angle_error
@@ -36,7 +36,7 @@ from sorter_gui.hardware.camera import Frame
 TIME_SCALE = 0.02
 
 
-class GraspLog(JobEvents):
+class GraspLog:
     """Every pick attempt's final outcome (done, missed or failed), with the true part it went
     for (from the world at detection) and the grasp's angle error against it."""
 

@@ -47,7 +47,6 @@ from PySide6.QtCore import QEventLoop, Qt, QTimer
 from PySide6.QtWidgets import QApplication
 
 from sorter_gui.cell.backends import build_cell
-from sorter_gui.cell.job import JobState
 from sorter_gui.cell.services import CellServices, make_services
 from sorter_gui.cell.testing import (
     UnpluggableCamera,
@@ -57,6 +56,7 @@ from sorter_gui.cell.testing import (
     sim_config,
 )
 from sorter_gui.config import save_toml
+from sorter_gui.domain.states import JobState
 from sorter_gui.sim import make_scene
 from sorter_gui.sim.arm import SimArm
 from sorter_gui.widgets.main_window import MainWindow

@@ -9,22 +9,13 @@ import time
 from dataclasses import asdict
 from typing import Any
 
-from sorter_gui.cell.records import JobRecords, PickRecord, seen_as_left
+from sorter_gui.cell.records import PICK_FIELDS, JobRecords, PickRecord, seen_as_left
+from sorter_gui.domain.states import PickStatus
 
+# the record's columns a reader is shown, the run first
 PICK_COLUMNS = (
     "session",
-    "round",
-    "seq",
-    "part",
-    "category",
-    "direction",
-    "x_mm",
-    "y_mm",
-    "r_deg",
-    "status",
-    "error",
-    "seconds",
-    "score",
+    *(c for c in PICK_FIELDS if c not in ("job_id", "session", "angle_deg", "box")),
 )
 
 
@@ -41,7 +32,15 @@ def duration(job: dict[str, Any]) -> str:
 
 
 def counts_text(picks: dict[str, int]) -> str:
-    order = ("done", "missed", "failed", "aborted", "interrupted", "picked", "picking")
+    order = (
+        PickStatus.DONE,
+        PickStatus.MISSED,
+        PickStatus.FAILED,
+        PickStatus.ABORTED,
+        PickStatus.INTERRUPTED,
+        PickStatus.PICKED,
+        PickStatus.PICKING,
+    )
     known = [f"{picks[k]} {k}" for k in order if picks.get(k)]
     known += [f"{n} {k}" for k, n in sorted(picks.items()) if k not in order and n]
     return ", ".join(known) or "no picks"

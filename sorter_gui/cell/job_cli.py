@@ -21,14 +21,16 @@ from pathlib import Path
 from sorter_gui import cli_common, paths
 from sorter_gui.cell.backends import CellParts, build_cell, force_sim, records_file
 from sorter_gui.cell.history import job_data, job_table, jobs_data, jobs_table
-from sorter_gui.cell.job import JobEvents, JobState, PickOutcome, PlannedRound, SortJob
+from sorter_gui.cell.job import SortJob
+from sorter_gui.cell.job_events import PickOutcome, PlannedRound, settled_text
 from sorter_gui.cell.planner_service import plan_function
-from sorter_gui.cell.records import RESUMABLE_STATES, JobRecords, PickRecord, RecordsError
+from sorter_gui.cell.records import JobRecords, PickRecord, RecordsError
 from sorter_gui.cell.sim_table import keep_world_beside
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.cli_common import integer
 from sorter_gui.config import ConfigError
 from sorter_gui.domain.arm import ArmError, ArmRecovery, PickParams, Pose
+from sorter_gui.domain.states import RESUMABLE_STATES, JobState, PickStatus, RecordedState
 from sorter_gui.hardware.arm import Arm
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 from sorter_gui.hardware.exit_guard import ExitGuard, ExitSignal, signal_name
@@ -72,7 +74,9 @@ def direct_capture(camera: Camera, timeout_s: float = 10.0):
     return capture
 
 
-class Progress(JobEvents):
+class Progress:
+    """The job's events as progress lines (a job's ``listener``)."""
+
     def __init__(self, out=sys.stdout) -> None:
         self.out = out
 
@@ -96,7 +100,7 @@ class Progress(JobEvents):
         )
 
     def pick_changed(self, outcome: PickOutcome) -> None:
-        if outcome.status == "picking":
+        if outcome.status == PickStatus.PICKING:
             return
         t = outcome.task
         self._say(
@@ -109,10 +113,7 @@ class Progress(JobEvents):
         self._say(f"verify: {len(remaining)} parts left")
 
     def resumed(self, job_id: int, session: int, settled: Sequence[tuple[PickRecord, str]]) -> None:
-        counts: dict[str, int] = {}
-        for _rec, status in settled:
-            counts[status] = counts.get(status, 0) + 1
-        text = ", ".join(f"{n} {s}" for s, n in counts.items()) or "none open"
+        text = settled_text(settled) or "none open"
         self._say(f"resuming job {job_id} (run {session + 1}): earlier attempts settled: {text}")
 
 
@@ -189,7 +190,7 @@ def prepare_resume(records: JobRecords, wanted: int | None) -> int | None:
     records.mark_interrupted()
     latest = records.latest_job()
     if wanted is None:
-        if latest is not None and latest["state"] == "interrupted":
+        if latest is not None and latest["state"] == RecordedState.INTERRUPTED:
             print(
                 f"sorter-job: job {latest['id']} was interrupted ({latest['reason']}); "
                 "resume it with: sorter-job --resume (starting a new job now)",
@@ -212,8 +213,10 @@ def prepare_resume(records: JobRecords, wanted: int | None) -> int | None:
 
 
 def run_job(
-    parts: CellParts, records: JobRecords | None, events: JobEvents, resume: int | None = None
+    parts: CellParts, records: JobRecords | None, listener: object, resume: int | None = None
 ) -> dict:
+    """Run one job on ``parts``; ``listener``: an object with methods named as the job's
+    events (:class:`~sorter_gui.cell.job_events.JobEvents`), connected to them."""
     camera, arm = parts.camera, parts.arm
     camera.open()
     guard = ExitGuard(arm.emergency_stop).install()  # SIGTERM/SIGHUP/SIGINT: arm stopped first
@@ -226,7 +229,7 @@ def run_job(
                 detect=parts.detector.detect,
                 plan_fn=plan_function(parts.config.planner),
                 arm=DirectArm(arm),
-                events=events,
+                listener=listener,
                 records=records,
                 resume=resume,
             )
@@ -285,7 +288,7 @@ def run_interruptibly(job: SortJob, arm: Arm) -> dict:
 def table_clear(summary: dict, world: object = None) -> bool:
     """Did the job end with a clear table? On the simulated cell the world knows the truth, so
     a detector that misses parts fails visibly (``sim_parts_on_table`` in the summary)."""
-    clear = summary["state"] == "done" and summary["parts_left"] == 0
+    clear = summary["state"] == JobState.DONE and summary["parts_left"] == 0
     if world is not None:
         on_table = len(world.parts)  # type: ignore[attr-defined]
         summary["sim_parts_on_table"] = on_table

@@ -1,12 +1,15 @@
 """The GUI's sorting job: :class:`~sorter_gui.cell.job.SortJob` run in its own thread, its
-events emitted as the service's signals, its camera / detector / arm calls routed through the
-services."""
+camera / detector / arm calls routed through the services.
+
+The service is the GUI's one adapter to the job's events: each of its Qt signals is connected
+to the job's psygnal signal of the same name and emitted in the job's thread; the service lives
+in the GUI thread, so Qt queues each to its receivers there, in the order the job emitted them.
+A job event reaches a widget's slot in two hops: the job's signal, then the service's."""
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
 from typing import Any
 
 from PySide6.QtCore import QObject, QThread, Signal, Slot
@@ -14,21 +17,13 @@ from PySide6.QtCore import QObject, QThread, Signal, Slot
 from sorter_gui.cell.arm_service import ArmService
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.detector_service import DetectorService
-from sorter_gui.cell.job import (
-    JobEvents,
-    JobSettings,
-    JobState,
-    PickOutcome,
-    PlannedRound,
-    SortJob,
-)
-from sorter_gui.cell.planner_service import PlanFn
-from sorter_gui.cell.records import RESUMABLE_STATES, JobRecords, PickRecord, RecordsError
+from sorter_gui.cell.job import SortJob
+from sorter_gui.cell.job_events import JobEvents
+from sorter_gui.cell.job_settings import JobSettings, PlanFn
+from sorter_gui.cell.records import JobRecords, RecordsError
 from sorter_gui.cell.sim_table import keep_world_beside
-from sorter_gui.cell.tasks import PickTask
 from sorter_gui.cell.threads import start_worker, stop_thread
-from sorter_gui.hardware.camera import Frame
-from sorter_gui.planning import GenerationStats
+from sorter_gui.domain.states import RESUMABLE_STATES, JobState, RecordedState
 
 log = logging.getLogger(__name__)
 
@@ -36,48 +31,15 @@ log = logging.getLogger(__name__)
 class _JobRunner(QObject):
     """Lives in the job thread: runs one job per ``run`` call."""
 
-    @Slot(object, object)
-    def run(self, job: SortJob, events: _ServiceEvents) -> None:
+    @Slot(object)
+    def run(self, job: SortJob) -> None:
         try:
-            summary = job.run()
+            job.run()
         except BaseException as exc:  # never leave the window waiting on a job that died
             log.exception("job thread failed")
-            summary = {"state": JobState.FAULTED.value, "reason": f"{type(exc).__name__}: {exc}"}
-            events.state_changed(JobState.FAULTED, summary["reason"])
-        events.finished(summary)
-
-
-class _ServiceEvents(JobEvents):
-    """The job's events as the service's own signals. They are emitted in the job's thread and
-    the service lives in the GUI thread, so Qt queues each one to its receivers there, in the
-    order the job reported them: one hand-over, no relay objects."""
-
-    def __init__(self, service: JobService) -> None:
-        self.s = service
-
-    def state_changed(self, state: JobState, reason: str) -> None:
-        self.s.state_changed.emit(state, reason)
-
-    def detected(self, round: int, frame: Frame, tasks: Sequence[PickTask]) -> None:
-        self.s.detected.emit(round, frame, tuple(tasks))
-
-    def generation(self, round: int, stats: GenerationStats) -> None:
-        self.s.generation.emit(round, stats)
-
-    def planned(self, plan: PlannedRound) -> None:
-        self.s.planned.emit(plan)
-
-    def pick_changed(self, outcome: PickOutcome) -> None:
-        self.s.pick_changed.emit(outcome)
-
-    def verified(self, round: int, frame: Frame, remaining: Sequence[PickTask]) -> None:
-        self.s.verified.emit(round, frame, tuple(remaining))
-
-    def resumed(self, job_id: int, session: int, settled: Sequence[tuple[PickRecord, str]]) -> None:
-        self.s.resumed.emit(job_id, session, tuple(settled))
-
-    def finished(self, summary: dict[str, Any]) -> None:
-        self.s.finished.emit(summary)
+            reason = f"{type(exc).__name__}: {exc}"
+            job.fault(reason)
+            job.events.finished.emit({"state": JobState.FAULTED.value, "reason": reason})
 
 
 class JobService(QObject):
@@ -85,15 +47,17 @@ class JobService(QObject):
     (``start(resume=job_id)``). One job at a time. ``world``: the simulated table, kept beside
     the records so that a job on it can be resumed after the process was killed."""
 
+    # the job's events (:class:`~sorter_gui.cell.job_events.JobEvents`), on the GUI thread
     state_changed = Signal(object, str)  # JobState, reason
     detected = Signal(int, object, object)  # round, Frame, tuple[PickTask, ...]
     generation = Signal(int, object)  # round, GenerationStats of the job's own planner
     planned = Signal(object)  # PlannedRound
     pick_changed = Signal(object)  # PickOutcome
+    counts_changed = Signal(object)  # JobCounts
     verified = Signal(int, object, object)  # round, Frame, remaining tasks
     resumed = Signal(int, int, object)  # job id, session, settled earlier attempts
     finished = Signal(object)  # summary dict
-    _run = Signal(object, object)
+    _run = Signal(object)
 
     def __init__(
         self,
@@ -116,17 +80,13 @@ class JobService(QObject):
         self.records = records
         self.capture_timeout_s = capture_timeout_s
         self.job: SortJob | None = None
-        self.state = JobState.IDLE
-        self.reason = ""
         self.started_at: float | None = None
         self.summary: dict[str, Any] | None = None
         self.world = world
         self.last_error = ""
         self._runner: _JobRunner | None = None
         self._thread: QThread | None = None
-        # connected first, so the service's own state is up to date when any other receiver of
-        # these (queued, in-order) signals runs
-        self.state_changed.connect(self._on_state)
+        # connected first, so the summary is here when any other receiver of it runs
         self.finished.connect(self._on_finished)
 
     def start_thread(self) -> None:
@@ -145,8 +105,23 @@ class JobService(QObject):
             self._thread = None
 
     @property
+    def state(self) -> JobState:
+        """The job's state, as the job holds it (idle before the first job)."""
+        return JobState.IDLE if self.job is None else self.job.state
+
+    @property
+    def reason(self) -> str:
+        return "" if self.job is None else self.job.reason
+
+    @property
     def running(self) -> bool:
-        return self.job is not None and not self.state.finished and self.state != JobState.IDLE
+        """A job was started and has not ended (it may not have left ``idle`` yet)."""
+        return self.job is not None and not self.job.state.finished
+
+    def _relay(self, events: JobEvents) -> None:
+        for name in events:
+            qt_signal = getattr(self, name)
+            getattr(events, name).connect(lambda *args, emit=qt_signal.emit: emit(*args))
 
     def interrupted_job(self) -> dict[str, Any] | None:
         """Mark jobs whose process is gone ``interrupted``; the latest job when it is one (to
@@ -159,7 +134,9 @@ class JobService(QObject):
         except RecordsError as exc:
             log.error("job records: %s", exc)
             return None
-        return latest if latest is not None and latest["state"] == "interrupted" else None
+        return (
+            latest if latest is not None and latest["state"] == RecordedState.INTERRUPTED else None
+        )
 
     def _refuse(self, why: str) -> bool:
         self.last_error = why
@@ -209,14 +186,13 @@ class JobService(QObject):
             detect=self.detector.detect_now,
             plan_fn=self.plan_fn,
             arm=self.arm.lane(),
-            events=(events := _ServiceEvents(self)),
             records=self.records,
             resume=resume,
         )
+        self._relay(self.job.events)
         self.summary = None
         self.started_at = time.monotonic()
-        self.state = JobState.CAPTURING
-        self._run.emit(self.job, events)
+        self._run.emit(self.job)
         return True
 
     def pause(self) -> None:
@@ -244,11 +220,6 @@ class JobService(QObject):
         if self.job is not None:
             self.job.interrupt(reason)
         self.arm.emergency_stop()
-
-    @Slot(object, str)
-    def _on_state(self, state: JobState, reason: str) -> None:
-        self.state = state
-        self.reason = reason
 
     @Slot(object)
     def _on_finished(self, summary: dict[str, Any]) -> None:

@@ -12,13 +12,12 @@ from collections.abc import Callable, Sequence
 
 from PySide6.QtCore import QObject, QThread, Signal, Slot
 
+from sorter_gui.cell.job_settings import PlanFn
 from sorter_gui.cell.threads import start_worker, stop_thread
 from sorter_gui.config import PlannerConfig
 from sorter_gui.planning import GenerationStats, PlanProblem, PlanResult, plan
 
 log = logging.getLogger(__name__)
-
-PlanFn = Callable[[PlanProblem, Callable[[GenerationStats], None], Callable[[], bool]], PlanResult]
 
 
 def plan_function(config: PlannerConfig, method: str | None = None) -> PlanFn:

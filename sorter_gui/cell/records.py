@@ -19,7 +19,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -30,14 +30,12 @@ from sorter_gui.cell.records_schema import (
     check_and_migrate,
     unavailable,
 )
+from sorter_gui.domain.states import LIVE_STATES, RecordedState
 from sorter_gui.hardware.port_lock import pid_alive
 
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "FINAL_STATUSES",
-    "PENDING_STATUSES",
-    "RESUMABLE_STATES",
     "JobRecords",
     "PickRecord",
     "RecordOp",
@@ -45,15 +43,6 @@ __all__ = [
     "RecordsUnavailable",
     "RoundRecord",
 ]
-
-JOB_STATES = ("running", "paused", "done", "stopped", "faulted", "interrupted")
-RESUMABLE_STATES = ("interrupted", "stopped", "faulted")
-PENDING_STATUSES = ("picking", "picked", "interrupted")  # outcome not yet known for sure
-FINAL_STATUSES = ("done", "missed", "failed", "aborted")
-_PICK_COLUMNS = (
-    "job_id, round, seq, part, category, direction, x_mm, y_mm, r_deg, status, error, seconds,"
-    " session, angle_deg, score, box"
-)
 
 
 @dataclass(frozen=True)
@@ -81,6 +70,10 @@ class PickRecord:
 
     def with_status(self, status: str, error: str | None = None) -> PickRecord:
         return PickRecord(**{**asdict(self), "status": status, "error": error, "box": self.box})
+
+
+PICK_FIELDS = tuple(f.name for f in fields(PickRecord))  # the picks table's columns, in order
+_PICK_COLUMNS = ", ".join(PICK_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -358,13 +351,13 @@ class JobRecords:
         resume). Raises ``KeyError`` for an unknown job, :class:`RecordsError` when it is not
         resumable (done, or still running in a live process)."""
         job = self.job(job_id)
-        if job["state"] in ("running", "paused") and owner_alive(job["owner"]):
+        if job["state"] in LIVE_STATES and owner_alive(job["owner"]):
             who = job["owner"] or {}
             raise RecordsError(
                 f"{self.path}: job {job_id} is still {job['state']} in {who.get('program')} "
                 f"(pid {who.get('pid')})"
             )
-        if job["state"] == "done":
+        if job["state"] == RecordedState.DONE:
             raise RecordsError(f"{self.path}: job {job_id} is done; nothing to resume")
         now = time.time()
         with self._write() as conn:
@@ -501,7 +494,7 @@ class JobRecords:
                 )
                 conn.execute(
                     "INSERT OR IGNORE INTO events (job_id, at, kind, text) VALUES (?, ?, ?, ?)",
-                    (job_id, now, "interrupted", reason),
+                    (job_id, now, RecordedState.INTERRUPTED, reason),
                 )
             log.warning("job %d was interrupted: %s", job_id, reason)
             marked.append({"id": job_id, "reason": reason})
@@ -589,8 +582,12 @@ class JobRecords:
 def seen_as_left(job: dict[str, Any], owner: dict[str, Any] | None) -> dict[str, Any]:
     """``job`` as a reader should see it: one left ``running`` / ``paused`` by a process that is
     gone is ``interrupted`` (the next start of a job marks it so in the file)."""
-    if job["state"] in ("running", "paused") and not owner_alive(owner):
-        job = {**job, "state": "interrupted", "reason": f"{_owner_name(owner)} is gone; resume it"}
+    if job["state"] in LIVE_STATES and not owner_alive(owner):
+        job = {
+            **job,
+            "state": RecordedState.INTERRUPTED.value,
+            "reason": f"{_owner_name(owner)} is gone; resume it",
+        }
     return job
 
 

@@ -14,8 +14,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from sorter_gui.cell.records import PENDING_STATUSES, PickRecord
+from sorter_gui.cell.records import PickRecord
 from sorter_gui.cell.tasks import PickTask
+from sorter_gui.domain.states import PENDING_STATUSES, PickStatus
 
 
 def pending_attempts(picks: Sequence[PickRecord]) -> list[PickRecord]:
@@ -24,7 +25,7 @@ def pending_attempts(picks: Sequence[PickRecord]) -> list[PickRecord]:
 
 def settle_pending(
     pending: Sequence[PickRecord], tasks: Sequence[PickTask], radius_mm: float
-) -> list[tuple[PickRecord, str]]:
+) -> list[tuple[PickRecord, PickStatus]]:
     """Each pending attempt with its settled status: done, missed or aborted."""
     pairs = sorted(
         (d, i, j)
@@ -39,8 +40,8 @@ def settle_pending(
         if i not in matched and j not in used:
             matched[i] = j
             used.add(j)
-    still_there = {"picked": "missed", "picking": "aborted", "interrupted": "aborted"}
+    still_there = {PickStatus.PICKED: PickStatus.MISSED}  # else aborted: it never reached it
     return [
-        (rec, still_there.get(rec.status, "aborted") if i in matched else "done")
+        (rec, still_there.get(rec.status, PickStatus.ABORTED) if i in matched else PickStatus.DONE)
         for i, rec in enumerate(pending)
     ]

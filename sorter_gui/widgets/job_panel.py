@@ -8,8 +8,9 @@ from PySide6.QtCore import Qt, QTimer, Slot
 from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import QHBoxLayout, QLabel, QProgressBar, QPushButton, QWidget
 
-from sorter_gui.cell.job import JobState, PickOutcome, PlannedRound
+from sorter_gui.cell.job_events import JobCounts
 from sorter_gui.cell.job_service import JobService
+from sorter_gui.domain.states import JobState
 
 
 class JobPanel(QWidget):
@@ -34,7 +35,7 @@ class JobPanel(QWidget):
         self.progress.setValue(0)
         self.counts = QLabel("found 0 · done 0 · failed 0 · retried 0")
         self.times = QLabel("elapsed 0:00 · remaining —")
-        self.state_label = QLabel("idle")
+        self.state_label = QLabel(JobState.IDLE)
         self.state_label.setMinimumWidth(90)
 
         layout = QHBoxLayout(self)
@@ -54,14 +55,8 @@ class JobPanel(QWidget):
         self.estop_shortcut.setContext(Qt.ShortcutContext.ApplicationShortcut)
         self.estop_shortcut.activated.connect(job.estop)
         job.state_changed.connect(self.on_state)
-        job.detected.connect(self._on_detected)
-        job.planned.connect(self._on_planned)
-        job.pick_changed.connect(self.on_pick)
-        self._found = 0
-        self._planned_total = 0
-        self._counts = {"done": 0, "failed": 0, "retried": 0}
-        self._pick_seconds: list[float] = []
-        self._left = 0
+        job.counts_changed.connect(self.on_counts)
+        self._counts = JobCounts()  # the job's, as last reported (it holds them)
         self._clock = QTimer(self)
         self._clock.timeout.connect(self._tick)
         self._clock.start(500)
@@ -71,10 +66,7 @@ class JobPanel(QWidget):
         self._clock.stop()
 
     def _start(self) -> None:
-        self._found = 0
-        self._planned_total = 0
-        self._counts = {"done": 0, "failed": 0, "retried": 0}
-        self._pick_seconds = []
+        self._counts = JobCounts()
         self.progress.setRange(0, 1)
         self.progress.setValue(0)
         self.pause_button.setChecked(False)
@@ -91,47 +83,22 @@ class JobPanel(QWidget):
 
     @Slot(object, str)
     def on_state(self, state: JobState, reason: str) -> None:
-        self.state_label.setText(state.value)
+        self.state_label.setText(state)
         self.state_label.setToolTip(reason)
         if state.finished:
             self.pause_button.setChecked(False)
         self._update_buttons()
 
-    @Slot(int, object, object)
-    def _on_detected(self, round: int, frame: object, tasks: tuple) -> None:
-        self._found = len(tasks)
-        self._show_counts()
-
     @Slot(object)
-    def _on_planned(self, plan: PlannedRound) -> None:
-        # picks made so far and the picks of this round (a retry re-plans what is left)
-        made = 0 if plan.round == 0 else self.progress.value()
-        self._planned_total = made + len(plan.tasks)
-        self._left = len(plan.tasks)
-        self.progress.setFormat("%v / %m picks")
-        self.progress.setRange(0, max(1, self._planned_total))
-
-    @Slot(object)
-    def on_pick(self, outcome: PickOutcome) -> None:
-        if outcome.status == "picking":
-            return
-        if outcome.status in ("picked", "failed"):
-            self._pick_seconds.append(outcome.seconds)
-            self._left = max(0, self._left - 1)
-            self.progress.setValue(min(self.progress.maximum(), self.progress.value() + 1))
-            if outcome.round > 0:
-                self._counts["retried"] += 1
-        if outcome.status == "done":
-            self._counts["done"] += 1
-        elif outcome.status in ("failed", "missed"):
-            self._counts["failed"] += 1
-        self._show_counts()
-
-    def _show_counts(self) -> None:
-        c = self._counts
+    def on_counts(self, counts: JobCounts) -> None:
+        self._counts = counts
+        if counts.planned:
+            self.progress.setFormat("%v / %m picks")
+            self.progress.setRange(0, max(1, counts.planned))
+            self.progress.setValue(min(self.progress.maximum(), counts.made))
         self.counts.setText(
-            f"found {self._found} · done {c['done']} · failed {c['failed']} · "
-            f"retried {c['retried']}"
+            f"found {counts.found} · done {counts.done} · failed {counts.failed} · "
+            f"retried {counts.retried}"
         )
 
     @Slot()
@@ -141,10 +108,8 @@ class JobPanel(QWidget):
             return
         if self.job.running:
             elapsed = time.monotonic() - started
-            per_pick = (
-                sum(self._pick_seconds) / len(self._pick_seconds) if self._pick_seconds else None
-            )
-            remaining = "—" if per_pick is None else _clock(per_pick * self._left)
+            per_pick = self._counts.seconds_per_pick
+            remaining = "—" if per_pick is None else _clock(per_pick * self._counts.left)
             self.times.setText(f"elapsed {_clock(elapsed)} · remaining {remaining}")
         elif self.job.summary is not None:
             self.times.setText(f"took {_clock(self.job.summary['wall_seconds'])}")

@@ -6,11 +6,15 @@ come faster than the screen can take are dropped here, never queued.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from PySide6.QtCore import QRectF, Qt, QTimer, Slot
 from PySide6.QtGui import QImage, QPainter, QPixmap, QWheelEvent
 from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView, QWidget
 
 from sorter_gui.cell.frames import Preview, RateMeter
+from sorter_gui.cell.job_events import PickOutcome, PlannedRound
+from sorter_gui.cell.tasks import PickTask
 from sorter_gui.widgets.overlays import DetectionLayer, PlanLayer
 
 
@@ -49,6 +53,20 @@ class LiveView(QGraphicsView):
 
     def stop(self) -> None:
         self._timer.stop()
+
+    # the job's events (slots of this QObject, so Qt queues them to the GUI thread)
+
+    @Slot(int, object, object)
+    def on_job_detected(self, round: int, frame: object, tasks: Sequence[PickTask]) -> None:
+        self.detection_layer.on_job_detected(round, frame, tasks)
+
+    @Slot(object)
+    def on_job_planned(self, plan: PlannedRound) -> None:
+        self.plan_layer.show_plan(plan)
+
+    @Slot(object)
+    def on_pick(self, outcome: PickOutcome) -> None:
+        self.plan_layer.on_pick(outcome)
 
     @Slot()
     def _show_pending(self) -> None:

@@ -24,10 +24,10 @@ from PySide6.QtWidgets import (
 
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.detector_service import DetectionResult
-from sorter_gui.cell.job import JobState, PickOutcome, PlannedRound
+from sorter_gui.cell.job_events import PlannedRound
 from sorter_gui.cell.services import CellServices
-from sorter_gui.cell.tasks import PickTask
 from sorter_gui.config import AppConfig, ConfigError
+from sorter_gui.domain.states import JobState
 from sorter_gui.planning import GenerationStats, PlanProblem, PlanResult
 from sorter_gui.widgets.arm_panel import ArmPanel
 from sorter_gui.widgets.history_view import HistoryView
@@ -36,8 +36,7 @@ from sorter_gui.widgets.live_view import LiveView
 from sorter_gui.widgets.log_panel import LogPanel
 from sorter_gui.widgets.modeless import show_modeless
 from sorter_gui.widgets.modes import ModeStack
-from sorter_gui.widgets.overlays import PlannedPick
-from sorter_gui.widgets.plan_panel import JOB_RUN, REFERENCE_RUNS, PlanPanel
+from sorter_gui.widgets.plan_panel import REFERENCE_RUNS, PlanPanel
 from sorter_gui.widgets.settings_dialog import SettingsDialog
 from sorter_gui.widgets.teach.workspace import teach_workspace
 
@@ -134,10 +133,15 @@ class MainWindow(QMainWindow):
         s.arm.error.connect(self.on_device_error)
         s.detector.result_ready.connect(self.on_live_detections)
         s.log_bridge.record.connect(self.log_panel.append_record)
-        s.job.detected.connect(self.on_job_detected)
-        s.job.generation.connect(self.on_job_generation)
+        # the job's events straight to the widgets that show them
+        s.job.detected.connect(self.view.on_job_detected)
+        s.job.detected.connect(self.plan_panel.on_job_detected)
+        s.job.generation.connect(self.plan_panel.on_job_generation)
+        s.job.planned.connect(self.plan_panel.show_plan)
+        s.job.planned.connect(self.view.on_job_planned)
         s.job.planned.connect(self.on_job_planned)
-        s.job.pick_changed.connect(self.on_pick)
+        s.job.pick_changed.connect(self.plan_panel.table.on_pick)
+        s.job.pick_changed.connect(self.view.on_pick)
         s.job.state_changed.connect(self.on_job_state)
         s.job.finished.connect(self.on_job_finished)
         s.planner.generation.connect(self.on_compare_generation)
@@ -188,38 +192,15 @@ class MainWindow(QMainWindow):
 
     # --- job ----------------------------------------------------------------------------
 
-    @Slot(int, object, object)
-    def on_job_detected(self, round: int, frame: object, tasks: tuple[PickTask, ...]) -> None:
-        self.view.detection_layer.set_detections([t.detection for t in tasks])
-        if round == 0:  # a new job, or a new run of a resumed one
-            self.plan_panel.clear()
-
-    @Slot(int, object)
-    def on_job_generation(self, round: int, stats: GenerationStats) -> None:
-        self.plan_panel.plot.add_generation(round, JOB_RUN, stats)
-
     @Slot(object)
     def on_job_planned(self, plan: PlannedRound) -> None:
+        """The round's parts to the reference GAs (the panels show the plan themselves)."""
         self.last_plan = plan
-        self.plan_panel.show_plan(plan)
         self._run_reference_gas(plan)
-        ordered = plan.ordered
-        start_px = tuple(float(v) for v in self._pixels([plan.problem.start])[0])
-        bins = self._pixels([t.drop[:2] for t in ordered]) if ordered else []
-        picks = [
-            PlannedPick(i + 1, t.id, t.category_name, t.pixel, (float(b[0]), float(b[1])))
-            for i, (t, b) in enumerate(zip(ordered, bins, strict=True))
-        ]
-        self.view.plan_layer.set_plan(start_px, picks)  # type: ignore[arg-type]
 
     @property
     def last_problem(self) -> PlanProblem | None:
         return None if self.last_plan is None else self.last_plan.problem
-
-    @Slot(object)
-    def on_pick(self, outcome: PickOutcome) -> None:
-        self.plan_panel.table.set_status(outcome.task.id, outcome.status, outcome.error)
-        self.view.plan_layer.set_status(outcome.task.id, outcome.status)
 
     @Slot(object, str)
     def on_job_state(self, state: JobState, reason: str) -> None:

@@ -18,11 +18,13 @@ from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
 from PySide6.QtGui import QBrush, QColor, QFont, QFontMetricsF, QPainter, QPainterPath, QPen
 from PySide6.QtWidgets import QGraphicsItem, QStyleOptionGraphicsItem, QWidget
 
-from sorter_gui.cell.tasks import direction_name
+from sorter_gui.cell.job_events import PickOutcome, PlannedRound
+from sorter_gui.cell.tasks import PickTask, direction_name
 from sorter_gui.domain.catalogue import PAPER_CATALOGUE, Catalogue
+from sorter_gui.domain.states import PickStatus
 from sorter_gui.vision.detection import Detection
 from sorter_gui.widgets.label_layout import place_labels
-from sorter_gui.widgets.style import DONE_COLOR, PATH_COLOR, category_color
+from sorter_gui.widgets.style import DONE_COLOR, PATH_COLOR, PLANNED, category_color
 
 
 def _pen(color: QColor, width: float = 2.0, style: Qt.PenStyle = Qt.PenStyle.SolidLine) -> QPen:
@@ -171,6 +173,9 @@ class DetectionLayer(_Layer):
         self._view_scale = 1.0  # frame pixels per screen pixel
         self.setZValue(10)
 
+    def on_job_detected(self, _round: int, _frame: object, tasks: Sequence[PickTask]) -> None:
+        self.set_detections([t.detection for t in tasks])
+
     def set_detections(self, detections: Sequence[Detection]) -> None:
         self.detections = tuple(detections)
         self._place_labels()
@@ -261,7 +266,7 @@ class PlannedPick:
     category: str
     pixel: tuple[float, float]
     bin_pixel: tuple[float, float]
-    status: str = "planned"
+    status: str = PLANNED
 
 
 class PlanLayer(_Layer):
@@ -286,6 +291,17 @@ class PlanLayer(_Layer):
         self.start_pixel = start
         self.picks = list(picks)
         self.update()
+
+    def show_plan(self, plan: PlannedRound) -> None:
+        """The job's plan, with the pixels it computed (no millimetres converted back here)."""
+        picks = [
+            PlannedPick(i + 1, t.id, t.category_name, t.pixel, bin_px)
+            for i, (t, bin_px) in enumerate(zip(plan.ordered, plan.ordered_drops_px, strict=True))
+        ]
+        self.set_plan(plan.start_px, picks)
+
+    def on_pick(self, outcome: PickOutcome) -> None:
+        self.set_status(outcome.task.id, outcome.status)
 
     def set_status(self, part: str, status: str) -> None:
         for i, pick in enumerate(self.picks):
@@ -350,7 +366,7 @@ class PlanLayer(_Layer):
             )
         r = 10 * px
         for pick in self.picks:
-            finished = pick.status in ("done", "picked")
+            finished = pick.status in (PickStatus.DONE, PickStatus.PICKED)
             color = DONE_COLOR if finished else category_color(pick.category, self.catalogue)
             u, v = pick.pixel
             painter.setPen(_pen(QColor(0, 0, 0), 1.0))

@@ -23,10 +23,11 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from sorter_gui.cell.job import PlannedRound
+from sorter_gui.cell.job_events import PickOutcome, PlannedRound
 from sorter_gui.cell.tasks import PickTask, direction_name
+from sorter_gui.domain.states import PickStatus
 from sorter_gui.planning import GenerationStats
-from sorter_gui.widgets.style import STATUS_COLORS
+from sorter_gui.widgets.style import PLANNED, STATUS_COLORS
 
 COLUMNS = ("Order", "Part", "Category", "Direction", "Grasp r (°)", "Status")
 # the two GAs every job's plot shows, by planner method
@@ -221,7 +222,7 @@ class PickTable(QTableWidget):
             task.category_name,
             direction_name(task.direction),
             f"{task.r:.1f}",
-            "planned",
+            PLANNED,
         )
         for col, value in enumerate(values):
             self.setItem(row, col, QTableWidgetItem(value))
@@ -233,11 +234,15 @@ class PickTable(QTableWidget):
             return
         item = self.item(row, len(COLUMNS) - 1)
         item.setText(status if not error else f"{status}: {error}")
-        brush = QBrush(STATUS_COLORS.get(status, STATUS_COLORS["planned"]))
+        brush = QBrush(STATUS_COLORS.get(status, STATUS_COLORS[PLANNED]))
         for col in range(len(COLUMNS)):
             self.item(row, col).setBackground(brush)
-        if status == "picking":
+        if status == PickStatus.PICKING:
             self.scrollToItem(item)
+
+    @Slot(object)
+    def on_pick(self, outcome: PickOutcome) -> None:
+        self.set_status(outcome.task.id, outcome.status, outcome.error)
 
     def status_of(self, part: str) -> str | None:
         row = self._rows.get(part)
@@ -280,6 +285,15 @@ class PlanPanel(QWidget):
     @property
     def shown_plan(self) -> PlannedRound | None:
         return self.plans.get(self.plot.shown_round)
+
+    @Slot(int, object, object)
+    def on_job_detected(self, round: int, _frame: object, _tasks: object) -> None:
+        if round == 0:  # a new job, or a new run of a resumed one
+            self.clear()
+
+    @Slot(int, object)
+    def on_job_generation(self, round: int, stats: GenerationStats) -> None:
+        self.plot.add_generation(round, JOB_RUN, stats)
 
     def clear(self) -> None:
         """A new job: no rounds yet."""

@@ -6,20 +6,22 @@ from __future__ import annotations
 from PySide6.QtGui import QColor
 
 from sorter_gui.domain.catalogue import CATEGORY_RGB, FALLBACK_RGB, Catalogue
+from sorter_gui.domain.states import PickStatus
 
 CATEGORY_COLORS: dict[str, QColor] = {name: QColor(*rgb) for name, rgb in CATEGORY_RGB.items()}
 FALLBACK = QColor(*FALLBACK_RGB)
 PATH_COLOR = QColor(255, 255, 80)
 DONE_COLOR = QColor(140, 140, 140)
+PLANNED = "planned"  # a pick not tried yet (shown in the tables; not a recorded status)
 STATUS_COLORS: dict[str, QColor] = {
-    "planned": QColor(0, 0, 0, 0),
-    "picking": QColor(255, 230, 120),
-    "picked": QColor(200, 230, 255),
-    "done": QColor(170, 230, 170),
-    "missed": QColor(255, 200, 140),
-    "failed": QColor(255, 150, 150),
-    "interrupted": QColor(220, 190, 255),
-    "aborted": QColor(210, 210, 210),
+    PLANNED: QColor(0, 0, 0, 0),
+    PickStatus.PICKING: QColor(255, 230, 120),
+    PickStatus.PICKED: QColor(200, 230, 255),
+    PickStatus.DONE: QColor(170, 230, 170),
+    PickStatus.MISSED: QColor(255, 200, 140),
+    PickStatus.FAILED: QColor(255, 150, 150),
+    PickStatus.INTERRUPTED: QColor(220, 190, 255),
+    PickStatus.ABORTED: QColor(210, 210, 210),
 }
 
 

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import pytest
 
-from sorter_gui.cell.job import JobEvents, JobState, PickOutcome, PlannedRound, SortJob
+from sorter_gui.cell.job import JobState, PickOutcome, PlannedRound, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.records import JobRecords
@@ -16,7 +16,7 @@ from sorter_gui.cell.testing import job_budget_s, pick_seconds
 from sorter_gui.domain.arm import PickParams, Pose
 
 
-class Recorder(JobEvents):
+class Recorder:
     def __init__(self) -> None:
         self.states: list[JobState] = []
         self.picks: list[PickOutcome] = []
@@ -49,7 +49,7 @@ def make_job(parts, events, arm=None, records=None):
         detect=parts.detector.detect,
         plan_fn=plan_function(parts.config.planner),
         arm=arm or DirectArm(parts.arm),
-        events=events,
+        listener=events,
         records=records,
     )
 

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import threading
 
-from sorter_gui.cell.job import JobEvents, JobState, SortJob
+from sorter_gui.cell.job import JobState, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.testing import job_budget_s, pick_seconds
 from sorter_gui.domain.arm import GripperState
 
 
-class Watcher(JobEvents):
+class Watcher:
     def __init__(self) -> None:
         self.reasons: list[tuple[JobState, str]] = []
         self._changed = threading.Condition()
@@ -73,7 +73,7 @@ def _run(cell, arm, events):  # type: ignore[no-untyped-def]
         detect=cell.detector.detect,
         plan_fn=plan_function(cell.config.planner),
         arm=arm,
-        events=events,
+        listener=events,
     )
     result: dict = {}
     runner = threading.Thread(target=lambda: result.update(job.run()))
@@ -172,7 +172,7 @@ def test_headless_a_lost_link_is_retried_until_the_arm_is_back(parts, config, mo
             detect=parts.detector.detect,
             plan_fn=plan_function(parts.config.planner),
             arm=arm,
-            events=events,
+            listener=events,
         )
         summary = job_cli.run_interruptibly(job, parts.arm)
     finally:

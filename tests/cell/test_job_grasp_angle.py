@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sorter_gui.cell.job import JobEvents, JobState, SortJob
+from sorter_gui.cell.job import JobState, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.vision.detection import Detection, Detector
@@ -44,7 +44,7 @@ def class_angle(lab, box, call):  # type: ignore[no-untyped-def]
     return Detection(box, lab.category, lab.direction, 0.9)  # no angle: the class's nominal
 
 
-class States(JobEvents):
+class States:
     def __init__(self) -> None:
         self.reasons: list[tuple[JobState, str]] = []
         self.lock = threading.Lock()
@@ -66,7 +66,7 @@ def run_job(parts, detection, **settings) -> tuple[dict, TruthDetector, States]:
             detect=detector.detect,
             plan_fn=plan_function(parts.config.planner),
             arm=DirectArm(parts.arm),
-            events=events,
+            listener=events,
         )
         summary = job.run()
     finally:

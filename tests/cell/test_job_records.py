@@ -12,10 +12,10 @@ from dataclasses import replace
 
 import pytest
 
-from sorter_gui.cell.job import JobEvents, JobState, SortJob
+from sorter_gui.cell.job import JobState, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
-from sorter_gui.cell.records import FINAL_STATUSES, JobRecords
+from sorter_gui.cell.records import JobRecords
 from sorter_gui.cell.testing import (
     UnpluggableCamera,
     job_budget_s,
@@ -23,9 +23,10 @@ from sorter_gui.cell.testing import (
     records_locked,
 )
 from sorter_gui.domain.arm import PickParams, Pose
+from sorter_gui.domain.states import FINAL_STATUSES
 
 
-class Watch(JobEvents):
+class Watch:
     """Job events, with thread events for the moments a test waits for."""
 
     def __init__(self) -> None:
@@ -61,7 +62,7 @@ def make_job(cell, events, records=None, *, arm=None, capture=None, detect=None,
         detect=detect or cell.detector.detect,
         plan_fn=plan or plan_function(cell.config.planner),
         arm=arm or DirectArm(cell.arm),
-        events=events,
+        listener=events,
         records=records,
     )
 
