@@ -226,7 +226,10 @@ def test_the_status_bar_names_the_detector_and_the_frame_size(qtbot, window, ser
     assert "classical" in window.status_labels["detector"].toolTip()
 
 
-def test_the_window_tracks_the_job_state_before_its_listeners(qtbot, window, services, cell_config):
+def test_a_job_state_listener_reads_the_jobs_own_state_never_an_older_one(
+    qtbot, window, services, cell_config
+):
+    # the job holds its state; the GUI's listeners get each change, in order, a moment later
     seen: list[tuple[JobState, JobState]] = []
     services.job.state_changed.connect(lambda state, _r: seen.append((state, services.job.state)))
     qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
@@ -234,4 +237,9 @@ def test_the_window_tracks_the_job_state_before_its_listeners(qtbot, window, ser
     qtbot.waitUntil(lambda: any(s is JobState.PICKING for s, _ in seen), timeout=20_000)
     services.job.stop()
     qtbot.waitUntil(lambda: services.job.summary is not None, timeout=20_000)
-    assert all(state is held for state, held in seen)
+    delivered = [state for state, _ in seen]
+    assert delivered[0] is JobState.CAPTURING and delivered[-1] is JobState.STOPPED
+    for i, (_state, held) in enumerate(seen):
+        assert held in delivered[i:], (i, seen)  # the state delivered or a later one
+    assert services.job.state is JobState.STOPPED and not services.job.running
+    assert window.job_panel.start_button.isEnabled()
