@@ -30,6 +30,7 @@ from sorter_gui.cell.job_events import PickOutcome
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.config import load_app_config
 from sorter_gui.domain.angles import grasp_angle_error
+from sorter_gui.domain.states import PickStatus
 from sorter_gui.fileio import atomic_write_json
 from sorter_gui.hardware.camera import Frame
 
@@ -111,7 +112,7 @@ def run(
 def report(runs: list[dict[str, Any]], angles: str) -> str:
     attempts = [a for r in runs for a in r["attempts"]]
     first = [a for a in attempts if a["first"]]
-    first_ok = sum(a["status"] == "done" for a in first)
+    first_ok = sum(a["status"] == PickStatus.DONE for a in first)
     retries = len(attempts) - len(first)
     errors = np.array([a["angle_error_deg"] for a in attempts if a["angle_error_deg"] is not None])
     left = sum(r["left"] for r in runs)

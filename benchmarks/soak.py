@@ -56,7 +56,7 @@ from sorter_gui.cell.testing import (
     sim_config,
 )
 from sorter_gui.config import save_toml
-from sorter_gui.domain.states import JobState
+from sorter_gui.domain.states import JobState, PickStatus
 from sorter_gui.sim import make_scene
 from sorter_gui.sim.arm import SimArm
 from sorter_gui.widgets.main_window import MainWindow
@@ -95,7 +95,7 @@ def check_records(records: Path, scene_parts, in_bins: list[str]) -> tuple[int, 
     """(done picks, lost, duplicated) of the one job in ``records`` against the table."""
     with sqlite3.connect(records) as conn:
         rows = conn.execute("SELECT x_mm, y_mm, status FROM picks").fetchall()
-    done = [(x, y) for x, y, status in rows if status == "done"]
+    done = [(x, y) for x, y, status in rows if status == PickStatus.DONE]
     per_part: Counter = Counter()
     unmatched = 0
     for x, y in done:
@@ -179,7 +179,7 @@ def window_job(index: int, rng: random.Random, args, tally: Tally, probe: LagPro
             release.wait(seconds)
 
     def on_pick(outcome) -> None:
-        if outcome.status != "picked":
+        if outcome.status != PickStatus.PICKED:
             return
         picked[0] += 1
         if plan.get("records") == picked[0]:
@@ -228,7 +228,7 @@ def window_job(index: int, rng: random.Random, args, tally: Tally, probe: LagPro
     in_bins = [p.id for items in world.bin_contents.values() for p in items]
     scene = make_scene(seed, n).parts
     done, lost, duplicated = check_records(config.job.records, scene, in_bins)
-    clean = summary["state"] == "done" and not world.parts and not lost and not duplicated
+    clean = summary["state"] == JobState.DONE and not world.parts and not lost and not duplicated
     for kind, reason in (
         ("camera unplugged", "camera"),
         ("records locked", "records"),
@@ -240,7 +240,7 @@ def window_job(index: int, rng: random.Random, args, tally: Tally, probe: LagPro
             tally.noticed[kind] += 1
         if clean:
             tally.recovered[kind] += 1
-    record(tally, n, done, lost, duplicated, len(world.parts), summary["state"] == "done")
+    record(tally, n, done, lost, duplicated, len(world.parts), summary["state"] == JobState.DONE)
 
 
 # --- killed jobs ------------------------------------------------------------------------------

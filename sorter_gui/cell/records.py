@@ -30,7 +30,7 @@ from sorter_gui.cell.records_schema import (
     check_and_migrate,
     unavailable,
 )
-from sorter_gui.domain.states import LIVE_STATES, RecordedState
+from sorter_gui.domain.states import LIVE_STATES, PickStatus, RecordedState
 from sorter_gui.hardware.port_lock import pid_alive
 
 log = logging.getLogger(__name__)
@@ -336,8 +336,8 @@ class JobRecords:
         with self._write() as conn:
             cur = conn.execute(
                 "INSERT INTO jobs (started_at, state, config, owner, sessions, updated_at)"
-                " VALUES (?, 'running', ?, ?, 1, ?)",
-                (now, json.dumps(config, default=str), owner_json, now),
+                " VALUES (?, ?, ?, ?, 1, ?)",
+                (now, RecordedState.RUNNING, json.dumps(config, default=str), owner_json, now),
             )
             job_id = int(cur.lastrowid or 0)
             conn.execute(
@@ -361,14 +361,11 @@ class JobRecords:
             raise RecordsError(f"{self.path}: job {job_id} is done; nothing to resume")
         now = time.time()
         with self._write() as conn:
+            _interrupt_open_picks(conn, job_id)
             conn.execute(
-                "UPDATE picks SET status = 'interrupted' WHERE job_id = ? AND status = 'picking'",
-                (job_id,),
-            )
-            conn.execute(
-                "UPDATE jobs SET state = 'running', reason = NULL, finished_at = NULL, owner = ?,"
+                "UPDATE jobs SET state = ?, reason = NULL, finished_at = NULL, owner = ?,"
                 " sessions = sessions + 1, updated_at = ? WHERE id = ?",
-                (json.dumps(owner or owner_of_this_process()), now, job_id),
+                (RecordedState.RUNNING, json.dumps(owner or owner_of_this_process()), now, job_id),
             )
             session = int(
                 conn.execute("SELECT sessions FROM jobs WHERE id = ?", (job_id,)).fetchone()[0]
@@ -474,7 +471,7 @@ class JobRecords:
         lost) become ``interrupted``; returns them (id, reason)."""
         marked = []
         for job_id, state, owner_json in self._read(
-            "SELECT id, state, owner FROM jobs WHERE state IN ('running', 'paused')"
+            "SELECT id, state, owner FROM jobs WHERE state IN (?, ?)", LIVE_STATES
         ):
             owner = json.loads(owner_json) if owner_json else None
             if owner_alive(owner):
@@ -482,15 +479,10 @@ class JobRecords:
             reason = f"{_owner_name(owner)} ended while the job was {state} (killed or crashed)"
             now = time.time()
             with self._write() as conn:
+                _interrupt_open_picks(conn, job_id)
                 conn.execute(
-                    "UPDATE picks SET status = 'interrupted'"
-                    " WHERE job_id = ? AND status = 'picking'",
-                    (job_id,),
-                )
-                conn.execute(
-                    "UPDATE jobs SET state = 'interrupted', reason = ?, updated_at = ?"
-                    " WHERE id = ?",
-                    (reason, now, job_id),
+                    "UPDATE jobs SET state = ?, reason = ?, updated_at = ? WHERE id = ?",
+                    (RecordedState.INTERRUPTED, reason, now, job_id),
                 )
                 conn.execute(
                     "INSERT OR IGNORE INTO events (job_id, at, kind, text) VALUES (?, ?, ?, ?)",
@@ -589,6 +581,14 @@ def seen_as_left(job: dict[str, Any], owner: dict[str, Any] | None) -> dict[str,
             "reason": f"{_owner_name(owner)} is gone; resume it",
         }
     return job
+
+
+def _interrupt_open_picks(conn: sqlite3.Connection, job_id: int) -> None:
+    """The job's attempts left ``picking`` by a process that is gone are ``interrupted``."""
+    conn.execute(
+        "UPDATE picks SET status = ? WHERE job_id = ? AND status = ?",
+        (PickStatus.INTERRUPTED, job_id, PickStatus.PICKING),
+    )
 
 
 def _owner_name(owner: dict[str, Any] | None) -> str:
