@@ -16,6 +16,12 @@ Parts are named by the detector's part names (``JobSettings.part_names``) and dr
 of their name. With a reject bin (``JobSettings.reject_bin``), the parts still on the table once
 every retry round is spent get one more round, into the reject bin: the job gives up sorting
 them and clears them aside.
+
+By concern: :mod:`~sorter_gui.cell.job_control` holds the state and the operator's controls,
+:mod:`~sorter_gui.cell.job_picking` the pick policy (re-looks, arm faults, grading),
+:mod:`~sorter_gui.cell.job_recorder` the records, :mod:`~sorter_gui.cell.job_tally` the counts
+and the summary, :mod:`~sorter_gui.cell.job_events` what the job reports; this module runs the
+rounds.
 """
 
 from __future__ import annotations

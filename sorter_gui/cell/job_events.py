@@ -1,5 +1,5 @@
-"""What a running job reports, as typed psygnal signals (no Qt). The CLI, the records writer's
-callers and the benchmarks connect to them directly; the GUI through one adapter
+"""What a running job reports, as typed psygnal signals (no Qt). The CLI, the benchmarks and the
+tests connect to them directly; the GUI through one adapter
 (:class:`sorter_gui.cell.job_service.JobService`, whose Qt signals are queued to the GUI
 thread). Every signal is emitted in the job's thread."""
 
@@ -81,9 +81,6 @@ class JobCounts:
     @property
     def seconds_per_pick(self) -> float | None:
         return self.pick_seconds / self.made if self.made else None
-
-
-Settled = tuple[tuple[PickRecord, PickStatus], ...]
 
 
 class JobEvents(SignalGroup):

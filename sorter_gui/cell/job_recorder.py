@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from sorter_gui.cell.frame_jpeg import encode_jpeg
 from sorter_gui.cell.job_control import JobControl
-from sorter_gui.cell.job_events import PickOutcome
+from sorter_gui.cell.job_events import PickOutcome, settled_text
 from sorter_gui.cell.records import (
     JobRecords,
     PickRecord,
@@ -145,7 +144,7 @@ class JobRecorder:
             self.statuses[(rec.session, rec.round, rec.seq)] = status
             self._put(RecordOp("pick", {"record": rec.with_status(status, rec.error)}))
         if self.settled:
-            text = ", ".join(f"{n} {s}" for s, n in Counter(s for _, s in self.settled).items())
+            text = settled_text(self.settled)
             self.note(JobEventKind.SETTLED, f"resume: open attempts settled: {text}")
 
     def flush(self) -> None:

@@ -119,8 +119,10 @@ class JobService(QObject):
         return self.job is not None and not self.job.state.finished
 
     def _relay(self, events: JobEvents) -> None:
+        """Each of the job's signals emits the service's Qt signal of the same name."""
         for name in events:
             qt_signal = getattr(self, name)
+            # a closure, not ``qt_signal.emit``: psygnal holds a bound method only weakly
             getattr(events, name).connect(lambda *args, emit=qt_signal.emit: emit(*args))
 
     def interrupted_job(self) -> dict[str, Any] | None:

@@ -22,6 +22,7 @@ class Recorder:
         self.picks: list[PickOutcome] = []
         self.generations = 0
         self.plans: list[PlannedRound] = []
+        self.counts = None
         self.first_pick = threading.Event()
         self.paused = threading.Event()
 
@@ -35,6 +36,9 @@ class Recorder:
 
     def planned(self, plan):
         self.plans.append(plan)
+
+    def counts_changed(self, counts):
+        self.counts = counts
 
     def pick_changed(self, outcome):
         self.picks.append(outcome)
@@ -75,6 +79,10 @@ def test_job_empties_the_table_and_records_it(cell, config):
     found = summary["parts_found"]
     assert found >= n and summary["parts_left"] == 0
     assert summary["picks"] == {"done": found, "failed": 0, "retried": 0}
+    # the counts the panels were shown are the summary's
+    c = events.counts
+    assert (c.found, c.done, c.failed, c.retried) == (found, found, 0, 0)
+    assert c.planned == c.made == found and c.left == 0
     assert sum(c["found"] for c in summary["per_category"].values()) == found
     assert sum(sum(c["by_direction"].values()) for c in summary["per_category"].values()) == found
     assert 0 < summary["path_mm"]["planned"] <= summary["path_mm"]["detection_order"] + 1e-6
