@@ -25,18 +25,19 @@ import numpy as np
 
 from sorter_gui import shipped
 from sorter_gui.cell.backends import build_cell, force_sim
-from sorter_gui.cell.job import JobEvents, PickOutcome
 from sorter_gui.cell.job_cli import run_job
+from sorter_gui.cell.job_events import PickOutcome
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.config import load_app_config
 from sorter_gui.domain.angles import grasp_angle_error
+from sorter_gui.domain.states import PickStatus
 from sorter_gui.fileio import atomic_write_json
 from sorter_gui.hardware.camera import Frame
 
 TIME_SCALE = 0.02
 
 
-class GraspLog(JobEvents):
+class GraspLog:
     """Every pick attempt's final outcome (done, missed or failed), with the true part it went
     for (from the world at detection) and the grasp's angle error against it."""
 
@@ -111,7 +112,7 @@ def run(
 def report(runs: list[dict[str, Any]], angles: str) -> str:
     attempts = [a for r in runs for a in r["attempts"]]
     first = [a for a in attempts if a["first"]]
-    first_ok = sum(a["status"] == "done" for a in first)
+    first_ok = sum(a["status"] == PickStatus.DONE for a in first)
     retries = len(attempts) - len(first)
     errors = np.array([a["angle_error_deg"] for a in attempts if a["angle_error_deg"] is not None])
     left = sum(r["left"] for r in runs)

@@ -19,7 +19,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -30,14 +30,12 @@ from sorter_gui.cell.records_schema import (
     check_and_migrate,
     unavailable,
 )
+from sorter_gui.domain.states import LIVE_STATES, PickStatus, RecordedState
 from sorter_gui.hardware.port_lock import pid_alive
 
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "FINAL_STATUSES",
-    "PENDING_STATUSES",
-    "RESUMABLE_STATES",
     "JobRecords",
     "PickRecord",
     "RecordOp",
@@ -45,15 +43,6 @@ __all__ = [
     "RecordsUnavailable",
     "RoundRecord",
 ]
-
-JOB_STATES = ("running", "paused", "done", "stopped", "faulted", "interrupted")
-RESUMABLE_STATES = ("interrupted", "stopped", "faulted")
-PENDING_STATUSES = ("picking", "picked", "interrupted")  # outcome not yet known for sure
-FINAL_STATUSES = ("done", "missed", "failed", "aborted")
-_PICK_COLUMNS = (
-    "job_id, round, seq, part, category, direction, x_mm, y_mm, r_deg, status, error, seconds,"
-    " session, angle_deg, score, box"
-)
 
 
 @dataclass(frozen=True)
@@ -81,6 +70,10 @@ class PickRecord:
 
     def with_status(self, status: str, error: str | None = None) -> PickRecord:
         return PickRecord(**{**asdict(self), "status": status, "error": error, "box": self.box})
+
+
+PICK_FIELDS = tuple(f.name for f in fields(PickRecord))  # the picks table's columns, in order
+_PICK_COLUMNS = ", ".join(PICK_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -343,8 +336,8 @@ class JobRecords:
         with self._write() as conn:
             cur = conn.execute(
                 "INSERT INTO jobs (started_at, state, config, owner, sessions, updated_at)"
-                " VALUES (?, 'running', ?, ?, 1, ?)",
-                (now, json.dumps(config, default=str), owner_json, now),
+                " VALUES (?, ?, ?, ?, 1, ?)",
+                (now, RecordedState.RUNNING, json.dumps(config, default=str), owner_json, now),
             )
             job_id = int(cur.lastrowid or 0)
             conn.execute(
@@ -358,24 +351,21 @@ class JobRecords:
         resume). Raises ``KeyError`` for an unknown job, :class:`RecordsError` when it is not
         resumable (done, or still running in a live process)."""
         job = self.job(job_id)
-        if job["state"] in ("running", "paused") and owner_alive(job["owner"]):
+        if job["state"] in LIVE_STATES and owner_alive(job["owner"]):
             who = job["owner"] or {}
             raise RecordsError(
                 f"{self.path}: job {job_id} is still {job['state']} in {who.get('program')} "
                 f"(pid {who.get('pid')})"
             )
-        if job["state"] == "done":
+        if job["state"] == RecordedState.DONE:
             raise RecordsError(f"{self.path}: job {job_id} is done; nothing to resume")
         now = time.time()
         with self._write() as conn:
+            _interrupt_open_picks(conn, job_id)
             conn.execute(
-                "UPDATE picks SET status = 'interrupted' WHERE job_id = ? AND status = 'picking'",
-                (job_id,),
-            )
-            conn.execute(
-                "UPDATE jobs SET state = 'running', reason = NULL, finished_at = NULL, owner = ?,"
+                "UPDATE jobs SET state = ?, reason = NULL, finished_at = NULL, owner = ?,"
                 " sessions = sessions + 1, updated_at = ? WHERE id = ?",
-                (json.dumps(owner or owner_of_this_process()), now, job_id),
+                (RecordedState.RUNNING, json.dumps(owner or owner_of_this_process()), now, job_id),
             )
             session = int(
                 conn.execute("SELECT sessions FROM jobs WHERE id = ?", (job_id,)).fetchone()[0]
@@ -481,7 +471,7 @@ class JobRecords:
         lost) become ``interrupted``; returns them (id, reason)."""
         marked = []
         for job_id, state, owner_json in self._read(
-            "SELECT id, state, owner FROM jobs WHERE state IN ('running', 'paused')"
+            "SELECT id, state, owner FROM jobs WHERE state IN (?, ?)", LIVE_STATES
         ):
             owner = json.loads(owner_json) if owner_json else None
             if owner_alive(owner):
@@ -489,19 +479,14 @@ class JobRecords:
             reason = f"{_owner_name(owner)} ended while the job was {state} (killed or crashed)"
             now = time.time()
             with self._write() as conn:
+                _interrupt_open_picks(conn, job_id)
                 conn.execute(
-                    "UPDATE picks SET status = 'interrupted'"
-                    " WHERE job_id = ? AND status = 'picking'",
-                    (job_id,),
-                )
-                conn.execute(
-                    "UPDATE jobs SET state = 'interrupted', reason = ?, updated_at = ?"
-                    " WHERE id = ?",
-                    (reason, now, job_id),
+                    "UPDATE jobs SET state = ?, reason = ?, updated_at = ? WHERE id = ?",
+                    (RecordedState.INTERRUPTED, reason, now, job_id),
                 )
                 conn.execute(
                     "INSERT OR IGNORE INTO events (job_id, at, kind, text) VALUES (?, ?, ?, ?)",
-                    (job_id, now, "interrupted", reason),
+                    (job_id, now, RecordedState.INTERRUPTED, reason),
                 )
             log.warning("job %d was interrupted: %s", job_id, reason)
             marked.append({"id": job_id, "reason": reason})
@@ -589,9 +574,21 @@ class JobRecords:
 def seen_as_left(job: dict[str, Any], owner: dict[str, Any] | None) -> dict[str, Any]:
     """``job`` as a reader should see it: one left ``running`` / ``paused`` by a process that is
     gone is ``interrupted`` (the next start of a job marks it so in the file)."""
-    if job["state"] in ("running", "paused") and not owner_alive(owner):
-        job = {**job, "state": "interrupted", "reason": f"{_owner_name(owner)} is gone; resume it"}
+    if job["state"] in LIVE_STATES and not owner_alive(owner):
+        job = {
+            **job,
+            "state": RecordedState.INTERRUPTED.value,
+            "reason": f"{_owner_name(owner)} is gone; resume it",
+        }
     return job
+
+
+def _interrupt_open_picks(conn: sqlite3.Connection, job_id: int) -> None:
+    """The job's attempts left ``picking`` by a process that is gone are ``interrupted``."""
+    conn.execute(
+        "UPDATE picks SET status = ? WHERE job_id = ? AND status = ?",
+        (PickStatus.INTERRUPTED, job_id, PickStatus.PICKING),
+    )
 
 
 def _owner_name(owner: dict[str, Any] | None) -> str:

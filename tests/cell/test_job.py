@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import pytest
 
-from sorter_gui.cell.job import JobEvents, JobState, PickOutcome, PlannedRound, SortJob
+from sorter_gui.cell.job import JobState, PickOutcome, PlannedRound, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.records import JobRecords
@@ -16,12 +16,13 @@ from sorter_gui.cell.testing import job_budget_s, pick_seconds
 from sorter_gui.domain.arm import PickParams, Pose
 
 
-class Recorder(JobEvents):
+class Recorder:
     def __init__(self) -> None:
         self.states: list[JobState] = []
         self.picks: list[PickOutcome] = []
         self.generations = 0
         self.plans: list[PlannedRound] = []
+        self.counts = None
         self.first_pick = threading.Event()
         self.paused = threading.Event()
 
@@ -36,6 +37,9 @@ class Recorder(JobEvents):
     def planned(self, plan):
         self.plans.append(plan)
 
+    def counts_changed(self, counts):
+        self.counts = counts
+
     def pick_changed(self, outcome):
         self.picks.append(outcome)
         if outcome.status == "picking":
@@ -49,7 +53,7 @@ def make_job(parts, events, arm=None, records=None):
         detect=parts.detector.detect,
         plan_fn=plan_function(parts.config.planner),
         arm=arm or DirectArm(parts.arm),
-        events=events,
+        listener=events,
         records=records,
     )
 
@@ -75,6 +79,10 @@ def test_job_empties_the_table_and_records_it(cell, config):
     found = summary["parts_found"]
     assert found >= n and summary["parts_left"] == 0
     assert summary["picks"] == {"done": found, "failed": 0, "retried": 0}
+    # the counts the panels were shown are the summary's
+    c = events.counts
+    assert (c.found, c.done, c.failed, c.retried) == (found, found, 0, 0)
+    assert c.planned == c.made == found and c.left == 0
     assert sum(c["found"] for c in summary["per_category"].values()) == found
     assert sum(sum(c["by_direction"].values()) for c in summary["per_category"].values()) == found
     assert 0 < summary["path_mm"]["planned"] <= summary["path_mm"]["detection_order"] + 1e-6
