@@ -31,9 +31,9 @@ from PySide6.QtWidgets import QApplication
 
 from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.services import make_services
-from sorter_gui.cell.testing import job_budget_s, sim_config
 from sorter_gui.hardware.arm import GripperState, MoveMode, Pose
 from sorter_gui.sim import SimArm
+from sorter_gui.sim.cell_config import job_budget_s, sim_config
 from sorter_gui.widgets.main_window import MainWindow
 
 SLOT_S = 0.002

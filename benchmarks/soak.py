@@ -42,23 +42,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+# the fault injectors are the test suite's (tests/support.py): run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from PySide6.QtCore import QEventLoop, Qt, QTimer
 from PySide6.QtWidgets import QApplication
+from support import UnpluggableCamera, records_locked
 
 from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.job import JobState
 from sorter_gui.cell.services import CellServices, make_services
-from sorter_gui.cell.testing import (
-    UnpluggableCamera,
-    job_budget_s,
-    pick_seconds,
-    records_locked,
-    sim_config,
-)
 from sorter_gui.config import save_toml
 from sorter_gui.sim import make_scene
 from sorter_gui.sim.arm import SimArm
+from sorter_gui.sim.cell_config import job_budget_s, pick_seconds, sim_config
 from sorter_gui.widgets.main_window import MainWindow
 
 SLOT_S = 0.002

@@ -33,7 +33,7 @@ from PySide6.QtWidgets import QApplication
 
 from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.services import make_services
-from sorter_gui.cell.testing import sim_config
+from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.teach.labels import ImageLabels, LabelBox
 from sorter_gui.vision.formats.rbox import RBox
 from sorter_gui.widgets.main_window import MainWindow

@@ -27,8 +27,8 @@ from PySide6.QtWidgets import QApplication  # noqa: E402
 
 from sorter_gui.cell.backends import build_cell  # noqa: E402
 from sorter_gui.cell.services import make_services  # noqa: E402
-from sorter_gui.cell.testing import sim_config  # noqa: E402
 from sorter_gui.roles import EngineerSecret, Role  # noqa: E402
+from sorter_gui.sim.cell_config import sim_config  # noqa: E402
 from sorter_gui.widgets.main_window import MainWindow  # noqa: E402
 from sorter_gui.widgets.roles import install_roles  # noqa: E402
 

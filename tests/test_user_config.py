@@ -136,7 +136,7 @@ def test_relative_paths_of_a_template_elsewhere_are_anchored(tmp_path: Path) -> 
 
 
 def test_a_config_made_in_code_is_saved_whole(tmp_path: Path) -> None:
-    from sorter_gui.cell.testing import sim_config
+    from sorter_gui.sim.cell_config import sim_config
 
     old = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1)
     new = old.model_copy(update={"planner": old.planner.model_copy(update={"generations": 7})})

@@ -9,8 +9,8 @@ import time
 import pytest
 
 from sorter_gui.cell.backends import CellParts, build_cell
-from sorter_gui.cell.testing import sim_config
 from sorter_gui.cell.threads import leaked_qt_objects
+from sorter_gui.sim.cell_config import sim_config
 
 
 def _running(thread: threading.Thread) -> bool:

@@ -12,8 +12,8 @@ from sorter_gui.cell.job import JobEvents, JobState, PickOutcome, PlannedRound, 
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.records import JobRecords
-from sorter_gui.cell.testing import job_budget_s, pick_seconds
 from sorter_gui.hardware.arm import PickParams, Pose
+from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
 
 
 class Recorder(JobEvents):

@@ -9,8 +9,8 @@ import threading
 from sorter_gui.cell.job import JobEvents, JobState, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
-from sorter_gui.cell.testing import job_budget_s, pick_seconds
 from sorter_gui.hardware.arm import GripperState
+from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
 
 
 class Watcher(JobEvents):

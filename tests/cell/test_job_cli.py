@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from sorter_gui import shipped
-from sorter_gui.cell.testing import sim_config
 from sorter_gui.config import load_app_config, save_toml
+from sorter_gui.sim.cell_config import sim_config
 
 CLI = [sys.executable, "-m", "sorter_gui.cell.job_cli"]
 
@@ -230,7 +230,7 @@ def test_a_records_file_that_is_not_records_is_one_line(tmp_path: Path, content,
 def test_a_foreign_or_locked_records_file_is_one_line(tmp_path: Path):
     import sqlite3
 
-    from sorter_gui.cell.testing import records_locked
+    from support import records_locked
 
     config, _ = _sim_files(tmp_path, parts=2)
     with sqlite3.connect(tmp_path / "jobs.sqlite") as conn:

@@ -10,8 +10,8 @@ import sys
 from pathlib import Path
 
 from sorter_gui import paths
-from sorter_gui.cell.testing import sim_config
 from sorter_gui.config import save_toml
+from sorter_gui.sim.cell_config import sim_config
 
 
 def run_job(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:

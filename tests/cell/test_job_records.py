@@ -11,18 +11,14 @@ from collections import Counter
 from dataclasses import replace
 
 import pytest
+from support import UnpluggableCamera, records_locked
 
 from sorter_gui.cell.job import JobEvents, JobState, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.records import FINAL_STATUSES, JobRecords
-from sorter_gui.cell.testing import (
-    UnpluggableCamera,
-    job_budget_s,
-    pick_seconds,
-    records_locked,
-)
 from sorter_gui.hardware.arm import PickParams, Pose
+from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
 
 
 class Watch(JobEvents):

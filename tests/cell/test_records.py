@@ -7,6 +7,7 @@ import threading
 import time
 
 import pytest
+from support import records_locked
 
 from sorter_gui.cell.history import job_data, jobs_data
 from sorter_gui.cell.records import (
@@ -18,7 +19,6 @@ from sorter_gui.cell.records import (
 )
 from sorter_gui.cell.records_schema import APPLICATION_ID, SCHEMA_VERSION
 from sorter_gui.cell.records_writer import RecordsWriter
-from sorter_gui.cell.testing import records_locked
 
 
 def _pick(job_id: int, seq: int, status: str = "done") -> PickRecord:

@@ -16,10 +16,10 @@ from sorter_gui.cell.arm_service import ArmService
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.detector_service import DetectorService
 from sorter_gui.cell.planner_service import PlannerService
-from sorter_gui.cell.testing import pick_seconds
 from sorter_gui.config import PlannerConfig
 from sorter_gui.hardware.arm import ArmError, ArmStopped, GripperState, PickParams, Pose
 from sorter_gui.planning import PlanItem, PlanProblem
+from sorter_gui.sim.cell_config import pick_seconds
 from sorter_gui.vision.detection import Detector
 
 

@@ -16,10 +16,10 @@ from pathlib import Path
 import pytest
 from dobot_fixtures import wait_until
 
-from sorter_gui.cell.testing import sim_config
 from sorter_gui.config import ArmConfig, BinConfig, save_toml
 from sorter_gui.hardware.dobot import DobotEmulator
 from sorter_gui.hardware.dobot import protocol as p
+from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.sim.world import DEFAULT_BINS
 
 C = p.Cmd

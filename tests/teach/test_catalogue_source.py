@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from sorter_gui.catalogue import PAPER_PARTS, Catalogue
-from sorter_gui.cell.testing import sim_config
 from sorter_gui.config import AppConfig, load_app_config, save_toml
+from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.sim.world import DEFAULT_BINS
 from sorter_gui.teach.catalogue import CatalogueError, TeachCatalogue, TeachPart
 from sorter_gui.teach.catalogue_source import (

@@ -8,8 +8,8 @@ import pytest
 
 from sorter_gui import shipped
 from sorter_gui.catalogue import PAPER_PARTS as CATEGORIES
-from sorter_gui.cell.testing import sim_config
 from sorter_gui.config import DetectorConfig, load_app_config, save_toml
+from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.teach import deploy as dp
 from sorter_gui.teach.catalogue import TeachCatalogue
 from sorter_gui.teach.models import model_parts, recorded_validation

@@ -12,8 +12,8 @@ from PySide6.QtCore import QCoreApplication, QEvent
 
 from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.services import make_services
-from sorter_gui.cell.testing import sim_config
 from sorter_gui.cell.threads import leaked_qt_objects
+from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.widgets.main_window import MainWindow
 
 

@@ -11,8 +11,8 @@ from PySide6.QtGui import QImage
 
 from sorter_gui import paths
 from sorter_gui.cell.backends import build_cell
-from sorter_gui.cell.testing import job_budget_s, sim_config
 from sorter_gui.config import save_toml
+from sorter_gui.sim.cell_config import job_budget_s, sim_config
 
 
 def run(*args: str, timeout: float = 90) -> subprocess.CompletedProcess[str]:

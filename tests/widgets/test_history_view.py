@@ -11,17 +11,13 @@ import sys
 import pytest
 from PySide6.QtCore import QCoreApplication, QEvent, Qt
 from PySide6.QtGui import QImage
+from support import UnpluggableCamera, records_locked
 
 from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.job import JobState
 from sorter_gui.cell.records import owner_of_this_process
 from sorter_gui.cell.services import make_services
-from sorter_gui.cell.testing import (
-    UnpluggableCamera,
-    job_budget_s,
-    pick_seconds,
-    records_locked,
-)
+from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
 from sorter_gui.widgets.history_view import HistoryView
 from sorter_gui.widgets.main_window import MainWindow
 from sorter_gui.widgets.resume_prompt import ResumePrompt

@@ -7,8 +7,8 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDialog
 
 from sorter_gui.cell.job import JobState
-from sorter_gui.cell.testing import job_budget_s, pick_seconds
 from sorter_gui.config import load_app_config
+from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
 from sorter_gui.widgets.plan_panel import REFERENCE_RUNS
 
 

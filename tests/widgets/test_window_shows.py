@@ -14,9 +14,9 @@ from PySide6.QtCore import QRectF, Qt
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.job import JobState, PlannedRound
 from sorter_gui.cell.tasks import tasks_from_detections
-from sorter_gui.cell.testing import job_budget_s
 from sorter_gui.planning import PlanItem, PlanProblem, plan
 from sorter_gui.planning.problem import order_length
+from sorter_gui.sim.cell_config import job_budget_s
 from sorter_gui.vision.detection import Detection
 from sorter_gui.widgets.plan_panel import JOB_RUN, REFERENCE_RUNS, PlanPanel
 

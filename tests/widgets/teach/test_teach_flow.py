@@ -10,8 +10,8 @@ import pytest
 from PySide6.QtCore import Qt
 from teach_helpers import capture, drag, frame_timeout, ms, open_teach, redraw_by_hand
 
-from sorter_gui.cell.testing import job_budget_s
 from sorter_gui.config import load_app_config
+from sorter_gui.sim.cell_config import job_budget_s
 from sorter_gui.teach.models import read_run_record
 
 #: sorter-train's start (importing torch on a busy machine), a few iterations, one validation

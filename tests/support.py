@@ -1,62 +1,33 @@
-"""For tests and benchmarks of the cell: a fast simulated-cell config, and time budgets derived
-from the simulated arm's own timing (so waits scale with the simulation, never guessed)."""
+"""Helpers shared by the whole test suite (and the soak benchmark's fault injectors).
+
+Imported by name, ``from support import wait_until``: pytest puts ``tests/`` on ``sys.path``
+for the rootdir ``conftest.py`` (the folders hold no ``__init__.py``), as it does each test
+module's own folder for ``camera_fixtures`` and ``dobot_fixtures``.
+"""
 
 from __future__ import annotations
 
 import sqlite3
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sorter_gui.config import (
-    AppConfig,
-    ArmConfig,
-    CameraConfig,
-    DetectorConfig,
-    JobConfig,
-    SimConfig,
-)
-from sorter_gui.hardware.arm import MoveMode, Pose
 from sorter_gui.hardware.camera import Camera, CameraDisconnected, Frame
 
 
-def sim_config(
-    records: Path,
-    parts: int = 6,
-    time_scale: float = 0.05,
-    fps: float = 25.0,
-    seed: int = 0,
-    width: int | None = None,
-    height: int | None = None,
-) -> AppConfig:
-    return AppConfig(
-        camera=CameraConfig(backend="sim", fps=fps, width=width, height=height),
-        arm=ArmConfig(backend="sim", time_scale=time_scale),
-        detector=DetectorConfig(kind="classic"),
-        sim=SimConfig(seed=seed, parts=parts),
-        job=JobConfig(records=records),
-    )
-
-
-def pick_seconds(arm: object, config: AppConfig) -> float:
-    """An upper bound on one pick-and-place of the simulated arm (scaled time): three jumps
-    across the whole workspace, two vertical moves, the dwells and the gripper."""
-    a = Pose(140.0, -160.0, config.arm.approach_z_mm, -90.0)
-    b = Pose(300.0, 160.0, config.arm.approach_z_mm, 90.0)
-    down = a.with_z(config.arm.table_z_mm)
-    motion = 3 * arm.motion_time(a, b) + 2 * arm.motion_time(a, down, MoveMode.MOVL)  # type: ignore[attr-defined]
-    waits = (3 * config.arm.gripper_dwell_s + 3 * arm.gripper_time_s) * arm.time_scale  # type: ignore[attr-defined]
-    return motion + waits
-
-
-def job_budget_s(arm: object, config: AppConfig, parts: int, slack_s: float = 20.0) -> float:
-    """How long a whole job may take: every part picked once per allowed round, plus slack for
-    detection and planning on a loaded machine."""
-    rounds = 1 + config.job.max_retries
-    return parts * rounds * pick_seconds(arm, config) + slack_s
+def wait_until(
+    condition: Callable[[], bool], timeout_s: float, what: str, poll_s: float = 0.002
+) -> None:
+    """Poll ``condition`` until true; fail naming ``what`` after ``timeout_s`` (a hang guard:
+    make it generous, the wait ends as soon as the condition holds)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:.2f} s waiting for {what}")
+        time.sleep(poll_s)
 
 
 class UnpluggableCamera(Camera):
