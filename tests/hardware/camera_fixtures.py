@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import os
 import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -59,14 +57,6 @@ def write_scenes(folder: Path, count: int = 3) -> list[np.ndarray]:
     for i, image in enumerate(images):
         cv2.imwrite(str(folder / f"scene_{i:02d}.png"), image)
     return images
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.005)
 
 
 class GrabInThread:

@@ -10,9 +10,8 @@ import contextlib
 import os
 import select
 import threading
-import time
 import tty
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -41,15 +40,6 @@ def dobot(emulator: DobotEmulator) -> Iterator[DobotMagician]:
     arm.connect()
     yield arm
     arm.close()
-
-
-def wait_until(condition: Callable[[], bool], timeout_s: float, what: str) -> None:
-    """Poll ``condition`` until true; fail naming ``what`` after ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s:.2f} s waiting for {what}")
-        time.sleep(0.002)
 
 
 class SilentPort:

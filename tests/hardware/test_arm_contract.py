@@ -10,7 +10,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import pytest
-from dobot_fixtures import make_client, wait_until
+from dobot_fixtures import make_client
+from support import wait_until
 
 from sorter_gui.hardware.arm import (
     Arm,

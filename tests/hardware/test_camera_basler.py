@@ -20,10 +20,10 @@ from camera_fixtures import (
     field_colour,
     pilot_nodemap,
     scene_index,
-    wait_until,
     write_scenes,
 )
 from pypylon import genicam
+from support import wait_until
 
 from sorter_gui.hardware.basler import (
     BaslerCamera,

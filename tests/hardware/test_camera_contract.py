@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from camera_fixtures import GrabInThread, wait_until, write_scenes
+from camera_fixtures import GrabInThread, write_scenes
+from support import wait_until
 
 from sorter_gui.hardware.basler import BaslerCamera, BaslerSettings
 from sorter_gui.hardware.camera import Camera, CameraError

@@ -10,8 +10,9 @@ from types import SimpleNamespace
 
 import dobot_fixtures
 import pytest
-from dobot_fixtures import TIME_SCALE, SilentPort, make_client, wait_until
+from dobot_fixtures import TIME_SCALE, SilentPort, make_client
 from serial.tools import list_ports
+from support import wait_until
 
 from sorter_gui.hardware.arm import (
     ArmAlarm,

@@ -7,7 +7,8 @@ from collections.abc import Iterator
 
 import pytest
 import serial
-from dobot_fixtures import TIME_SCALE, wait_until
+from dobot_fixtures import TIME_SCALE
+from support import wait_until
 
 from sorter_gui.hardware.arm import GripperState, Pose
 from sorter_gui.hardware.dobot import DobotEmulator, Faults

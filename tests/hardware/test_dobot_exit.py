@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from dobot_fixtures import wait_until
+from support import wait_until
 
 from sorter_gui.config import ArmConfig, BinConfig, save_toml
 from sorter_gui.hardware.dobot import DobotEmulator

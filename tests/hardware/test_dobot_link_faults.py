@@ -10,7 +10,8 @@ import time
 
 import dobot_fixtures
 import pytest
-from dobot_fixtures import TIME_SCALE, make_client, wait_until
+from dobot_fixtures import TIME_SCALE, make_client
+from support import wait_until
 
 from sorter_gui.hardware.arm import (
     ArmAlarm,

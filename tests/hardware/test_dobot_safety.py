@@ -14,7 +14,8 @@ import time
 import dobot_fixtures
 import pytest
 import serial
-from dobot_fixtures import TIME_SCALE, make_client, wait_until
+from dobot_fixtures import TIME_SCALE, make_client
+from support import wait_until
 
 from sorter_gui.hardware.arm import (
     ArmIdentityError,

@@ -9,7 +9,7 @@ import textwrap
 import time
 
 import pytest
-from dobot_fixtures import wait_until
+from support import wait_until
 
 from sorter_gui.hardware.dobot import DobotEmulator
 from sorter_gui.hardware.dobot import protocol as p
