@@ -8,14 +8,19 @@ module's own folder for ``camera_fixtures`` and ``dobot_fixtures``.
 from __future__ import annotations
 
 import sqlite3
+import sys
 import threading
 import time
+import types
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sorter_gui.hardware.camera import Camera, CameraDisconnected, Frame
+
+if TYPE_CHECKING:
+    import pytest
 
 
 def wait_until(
@@ -28,6 +33,68 @@ def wait_until(
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout_s:.2f} s waiting for {what}")
         time.sleep(poll_s)
+
+
+def running_in(thread: threading.Thread, function: Callable[..., Any]) -> bool:
+    """Whether ``thread`` is inside ``function`` right now (anywhere on its stack): the event
+    "the worker has got into the blocking call" without guessing how long that takes."""
+    code = getattr(function, "__code__", None) or function.__func__.__code__  # type: ignore[attr-defined]
+    frame = sys._current_frames().get(thread.ident or -1)
+    while frame is not None:
+        if frame.f_code is code:
+            return True
+        frame = frame.f_back
+    return False
+
+
+class VirtualClock:
+    """Time for the simulation's own code that only passes when the code waits: installed in a
+    module (its ``time.monotonic``) and handed out as the events it waits on, so a test checks
+    the simulated timing exactly (and at once), never against the machine's speed. For code
+    running in the test's own thread only."""
+
+    def __init__(self, start: float = 1000.0) -> None:
+        self.now = start
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += max(0.0, seconds)
+
+    def install(self, monkeypatch: pytest.MonkeyPatch, module: types.ModuleType) -> None:
+        """``module.time`` reads this clock (the rest of the time module as it is)."""
+        fake = types.SimpleNamespace(**{n: getattr(time, n) for n in dir(time) if n[0] != "_"})
+        fake.monotonic = self.monotonic
+        monkeypatch.setattr(module, "time", fake)
+
+    def event(self) -> VirtualEvent:
+        return VirtualEvent(self)
+
+
+class VirtualEvent:
+    """A ``threading.Event`` on a :class:`VirtualClock`: a wait that runs out advances the clock
+    by its timeout instead of sleeping."""
+
+    def __init__(self, clock: VirtualClock) -> None:
+        self._clock = clock
+        self._flag = False
+
+    def set(self) -> None:
+        self._flag = True
+
+    def clear(self) -> None:
+        self._flag = False
+
+    def is_set(self) -> bool:
+        return self._flag
+
+    def wait(self, timeout: float | None = None) -> bool:
+        if not self._flag:
+            if timeout is None:
+                raise AssertionError("an endless wait on a virtual clock: nothing would end it")
+            self._clock.advance(timeout)
+        return self._flag
 
 
 class UnpluggableCamera(Camera):

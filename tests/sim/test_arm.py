@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import itertools
 import threading
-import time
 
 import pytest
+from support import VirtualClock, running_in, wait_until
 
+import sorter_gui.sim.arm
 from sorter_gui.hardware.arm import (
     ArmAlarm,
     ArmError,
@@ -103,22 +104,32 @@ def test_limits_are_refused_before_any_motion() -> None:
     assert arm.pose() == start and arm.moves == 0
 
 
-def test_jump_travel_takes_the_configured_time() -> None:
+def test_jump_travel_takes_the_configured_time(monkeypatch: pytest.MonkeyPatch) -> None:
     world, _ = _one_part_world()
-    arm = _arm(world, time_scale=0.05, speed_mm_s=200.0, jump_height_mm=20.0)
+    seen: list[Pose] = []
+    arm = _arm(world, time_scale=0.05, speed_mm_s=200.0, jump_height_mm=20.0, on_pose=seen.append)
     a, b = arm.pose(), Pose(250.0, 60.0, -20.0, 10.0)
     expected = arm.motion_time(a, b)
     assert expected > 0.05
-    t0 = time.monotonic()
+    # the arm's own clock, advanced only by the move's waits: the time the move took is the
+    # simulation's, exact however slow the machine
+    clock = VirtualClock()
+    clock.install(monkeypatch, sorter_gui.sim.arm)
+    arm._estop = clock.event()  # type: ignore[assignment]
+    t0 = clock.now
     arm.move_to(b)
-    took = time.monotonic() - t0
-    assert expected * 0.9 <= took <= expected + 0.2
+    assert clock.now - t0 == pytest.approx(expected)
     assert arm.pose() == b
+    assert len({(p.x, p.y, p.z) for p in seen}) > 2  # the tool went there step by step
 
 
 def test_emergency_stop_interrupts_a_move_promptly() -> None:
     world, _ = _one_part_world()
-    arm = _arm(world, time_scale=1.0, speed_mm_s=50.0)
+    # each pose the move sets, and whether the e-stop was in by then
+    steps: list[bool] = []
+    arm = _arm(
+        world, time_scale=1.0, speed_mm_s=50.0, on_pose=lambda _: steps.append(arm._estop.is_set())
+    )
     target = Pose(250.0, 100.0, -20.0, 0.0)
     duration = arm.motion_time(arm.pose(), target)
     assert duration > 3.0
@@ -135,16 +146,15 @@ def test_emergency_stop_interrupts_a_move_promptly() -> None:
     t = threading.Thread(target=move)
     t.start()
     # wait until the arm is visibly on its way (it starts by lifting)
-    deadline = time.monotonic() + duration
-    while arm.pose().z <= 30.0 and time.monotonic() < deadline:
-        time.sleep(0.005)
-    stopped_at = time.monotonic()
+    wait_until(lambda: arm.pose().z > 30.0, duration, "the arm to lift")
     arm.emergency_stop()
-    assert done.wait(0.25), "the move did not stop within 0.25 s of the e-stop"
-    reaction = time.monotonic() - stopped_at
-    t.join(1.0)
-    assert isinstance(errors[0], ArmStopped) and reaction < 0.25
+    assert done.wait(duration + 10.0), "the move never ended"  # a hang guard only
+    t.join(10.0)
+    assert isinstance(errors[0], ArmStopped)
     assert arm.pose() != target  # stopped part-way
+    # promptly: the motion ended at its next step (at most the step under way when the e-stop
+    # came set a pose after it), not at the end of a segment or of the move
+    assert steps.count(True) <= 1 and len(steps) > steps.count(True)
     arm.time_scale = FAST
     arm.move_to(Pose(220.0, 0.0, 0.0, 0.0), MoveMode.MOVL)  # and it moves again afterwards
     assert arm.pose() == Pose(220.0, 0.0, 0.0, 0.0)
@@ -153,11 +163,22 @@ def test_emergency_stop_interrupts_a_move_promptly() -> None:
 def test_emergency_stop_interrupts_a_dwell() -> None:
     world, _ = _one_part_world()
     arm = _arm(world, time_scale=1.0)
-    threading.Timer(0.05, arm.emergency_stop).start()
-    t0 = time.monotonic()
-    with pytest.raises(ArmStopped):
-        arm.dwell(5.0)
-    assert time.monotonic() - t0 < 1.0
+    errors: list[BaseException] = []
+
+    def dwell() -> None:
+        try:
+            arm.dwell(5.0)
+        except BaseException as exc:
+            errors.append(exc)
+
+    t = threading.Thread(target=dwell)
+    t.start()
+    wait_until(lambda: running_in(t, SimArm._wait), 5.0, "the dwell to start waiting")
+    arm.emergency_stop()
+    t.join(5.0 + 10.0)  # a hang guard only: a dwell the e-stop missed ends by itself
+    assert not t.is_alive()
+    # cut short: a dwell that ran its 5 s out would have returned without an error
+    assert len(errors) == 1 and isinstance(errors[0], ArmStopped)
 
 
 def test_an_emergency_stop_between_two_steps_of_a_pick_stops_the_cycle() -> None:
@@ -337,9 +358,7 @@ def test_a_dropped_link_mid_cycle_then_reconnect_reports_the_grasp() -> None:
 
     worker = threading.Thread(target=cycle)
     worker.start()
-    deadline = time.monotonic() + 5.0
-    while world.held is None and time.monotonic() < deadline:
-        time.sleep(0.002)
+    wait_until(lambda: world.held is not None, 5.0, "the part in the gripper")
     arm.drop_link()
     worker.join(5.0)
     assert len(errors) == 1 and isinstance(errors[0], ArmLinkError)

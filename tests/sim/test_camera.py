@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import cv2
 import numpy as np
 import pytest
+from support import VirtualClock, running_in, wait_until
 
+import sorter_gui.sim.camera
 from sorter_gui.hardware.arm import Pose
 from sorter_gui.hardware.camera import CameraError
 from sorter_gui.sim import CameraMount, SimCamera, SimWorld, make_scene
@@ -96,11 +97,17 @@ def test_lens_distortion_moves_points_as_the_mapping_says() -> None:
     assert math.dist(back, (270.0, 70.0)) < 0.1
 
 
-def test_frame_clock_counts_skipped_frames() -> None:
+def test_frame_clock_counts_skipped_frames(monkeypatch: pytest.MonkeyPatch) -> None:
     world = SimWorld(make_scene(1, 4))
-    cam = SimCamera(world, 640, 512, fps=50.0)
-    period = 1 / 50
-    opened = time.monotonic()
+    cam = SimCamera(world, 640, 512, fps=64.0)  # a power of two: the clock's sums are exact
+    period = 1 / 64
+    # the camera's own clock, advanced only by its waits (and the test): its frame clock is
+    # checked exactly, however slow the machine
+    clock = VirtualClock()
+    clock.install(monkeypatch, sorter_gui.sim.camera)
+    cam._closed = clock.event()  # type: ignore[assignment]
+    cam._closed.set()
+    opened = clock.now
     with cam:
         first = cam.grab(timeout_s=1.0)
         frames = [cam.grab(timeout_s=1.0) for _ in range(5)]
@@ -112,13 +119,13 @@ def test_frame_clock_counts_skipped_frames() -> None:
         for frame in frames:
             assert frame.frame_id == prev.frame_id + frame.skipped + 1
             prev = frame
-        time.sleep(period * 5.5)  # let frames go by unconsumed (the camera's clock runs on)
+        clock.advance(period * 5.5)  # frames go by unconsumed (the camera's clock runs on)
         third = cam.grab(timeout_s=1.0)
         assert third.skipped >= 3 and third.frame_id == second.frame_id + third.skipped + 1
 
 
 def test_timeout_and_close_wake_a_blocked_grab() -> None:
-    cam = SimCamera(SimWorld(), 640, 512, fps=0.5)
+    cam = SimCamera(SimWorld(), 640, 512, fps=0.1)  # after frame 0, the next is 10 s away
     cam.open()
     cam.grab(timeout_s=1.0)  # frame 0 is due at once
     with pytest.raises(TimeoutError):
@@ -132,13 +139,15 @@ def test_timeout_and_close_wake_a_blocked_grab() -> None:
             errors.append(exc)
 
     t = threading.Thread(target=grab)
-    start = time.monotonic()
     t.start()
-    time.sleep(0.05)
+    # blocked in its wait for the next frame (the camera's closed-event)
+    wait_until(lambda: running_in(t, threading.Event.wait), 5.0, "the grab to block")
     cam.close()
-    t.join(2.0)
-    assert not t.is_alive() and time.monotonic() - start < 1.0
+    t.join(10.0)  # a hang guard only
+    assert not t.is_alive()
+    # woken by the close: a grab left waiting would have timed out after its 5 s instead
     assert len(errors) == 1 and isinstance(errors[0], CameraError)
+    assert "closed while waiting" in str(errors[0])
     with pytest.raises(CameraError, match="not open"):
         cam.grab()
 
