@@ -171,16 +171,23 @@ def _edited(src, dst, edit):
     ids=["hidden_dim", "layers", "timesteps", "parameters"],
 )
 def test_a_checkpoint_asking_for_a_huge_network_is_refused_before_building(
-    tmp_path, edit, expected
+    tmp_path, monkeypatch, edit, expected
 ):
-    import time
+    from sorter_gui.vision.diffddet.model import DiffDDet
 
     good = _checkpoint(tmp_path / "good.pt", 0.93)
     huge = _edited(good, tmp_path / "huge.pt", edit)
-    t0 = time.monotonic()
+    built: list[str] = []  # the device of every network built from now on
+    build = DiffDDet.__init__
+
+    def counted(self, *args, **kwargs):
+        build(self, *args, **kwargs)
+        built.append(next(self.parameters()).device.type)
+
+    monkeypatch.setattr(DiffDDet, "__init__", counted)
     with pytest.raises(ConfigError, match=rf"detector\.model: .*huge\.pt: {expected}"):
         make_detector(_diffddet(huge))
-    assert time.monotonic() - t0 < 30  # nothing of that size was built
+    assert set(built) <= {"meta"}  # nothing of that size was built: its shapes at most
 
 
 def test_nan_weights_or_a_non_finite_recorded_map_are_refused(tmp_path):

@@ -4,7 +4,6 @@ import sqlite3
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
 from support import records_locked
@@ -208,16 +207,15 @@ def test_a_locked_file_is_refused_in_one_line_naming_it(tmp_path):
 
 def test_a_viewer_holding_a_read_transaction_never_blocks_the_writes(tmp_path):
     path = tmp_path / "jobs.sqlite"
-    records = JobRecords(path, busy_timeout_s=0.5)
+    # no busy timeout at all: a write that had to wait for the viewer would fail at once
+    records = JobRecords(path, busy_timeout_s=0.0)
     job = records.start_job({})
     viewer = sqlite3.connect(path, isolation_level=None)
     viewer.execute("BEGIN")
     assert viewer.execute("SELECT COUNT(*) FROM picks").fetchone()[0] == 0
-    t0 = time.monotonic()
     for seq in range(20):
         records.upsert_pick(_pick(job, seq))
     records.finish_job(job, "done", {})
-    assert time.monotonic() - t0 < 5 * 0.5  # no write waited out its busy timeout
     assert viewer.execute("SELECT COUNT(*) FROM picks").fetchone()[0] == 0  # its snapshot
     viewer.execute("COMMIT")
     assert viewer.execute("SELECT COUNT(*) FROM picks").fetchone()[0] == 20
