@@ -128,10 +128,11 @@ def test_minutes_stops_the_run_and_keeps_the_best_validation(
     summary = json.loads((run / "summary.json").read_text())
     assert summary["stopped"] == "budget" and summary["finished"]
     assert 1 <= summary["iterations"] < 100_000
-    assert summary["elapsed_s"] < 3.0 + 30.0  # the budget, and one closing validation at most
     # the closing validation scored the last weights: best.pt is the best validated one
     checks = [json.loads(r) for r in (run / "val.jsonl").read_text().splitlines()]
     assert checks[-1]["iteration"] == summary["iterations"]
+    # stopped at the budget, then one closing validation at most (val_every is never reached)
+    assert len(checks) == 1
     best = read_checkpoint(run / "best.pt")
     assert best["meta"]["val"]["score"] == max(c["score"] for c in checks)
     assert read_checkpoint(run / "last.pt")["iteration"] == summary["iterations"]

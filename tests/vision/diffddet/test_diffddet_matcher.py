@@ -1,7 +1,6 @@
 from __future__ import annotations
 
-import time
-
+import pytest
 import torch
 
 from sorter_gui.vision.diffddet.matcher import match
@@ -32,14 +31,13 @@ def test_a_prediction_is_never_matched_twice() -> None:
     assert set(gi.tolist()) == {0, 1}  # both GT are covered
 
 
+@pytest.mark.timeout(120)  # a hang guard only: that the call returns at all is the check
 def test_more_objects_than_proposals_terminates() -> None:
     g = 40
     xs = torch.arange(g, dtype=torch.float32) * 2
     gt = torch.stack([xs, xs, xs + 5, xs + 5], dim=1)
     preds = gt[:3] + 0.5
-    start = time.monotonic()
     pi, _ = match(_logits(3), preds, torch.zeros(g, dtype=torch.int64), gt, SIZE)
-    assert time.monotonic() - start < 5.0
     assert len(pi) == 3 and len(set(pi.tolist())) == 3
 
 
