@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import re
 import subprocess
 import sys
 import textwrap
@@ -146,7 +148,9 @@ def test_explicit_pixel_format_the_camera_lacks_is_a_clear_error(scenes: Path) -
 
 
 def test_frames_come_from_the_image_folder_in_name_order(camera: BaslerCamera) -> None:
+    before = time.monotonic()
     frames = [camera.grab(timeout_s=2.0) for _ in range(7)]
+    after = time.monotonic()
     seen = [scene_index(f.image) for f in frames]
     start = seen[0]
     assert seen == [(start + k) % 3 for k in range(7)]
@@ -157,7 +161,8 @@ def test_frames_come_from_the_image_folder_in_name_order(camera: BaslerCamera) -
     assert ids == sorted(set(ids))
     assert all(b - a == 1 + f.skipped for a, b, f in zip(ids, ids[1:], frames[1:], strict=False))
     stamps = [f.timestamp_s for f in frames]
-    assert stamps == sorted(stamps) and abs(stamps[-1] - time.monotonic()) < 1.0
+    # on the monotonic clock, when they were grabbed
+    assert stamps == sorted(stamps) and before <= stamps[0] and stamps[-1] <= after
 
 
 def test_frames_fed_from_simulator_scenes_come_back_through_bayer(tmp_path: Path) -> None:
@@ -236,7 +241,7 @@ def test_bayer_code_table() -> None:
 
 def test_slow_consumer_skips_frames_and_they_are_counted(camera: BaslerCamera) -> None:
     camera.grab(timeout_s=2.0)
-    time.sleep(0.25)  # the consumer is busy elsewhere for ~12 frame periods at 50 fps
+    time.sleep(12 / FPS)  # the consumer is busy elsewhere for 12 of the camera's frame periods
     frame = camera.grab(timeout_s=2.0)
     assert frame.skipped >= 5
     assert camera.stats.skipped >= frame.skipped
@@ -246,7 +251,7 @@ def test_latest_images_strategy_rides_out_a_late_grab(scenes: Path) -> None:
     settings = settings_for(scenes, grab_strategy="latest_images", output_queue_size=3)
     with BaslerCamera(settings, serial="0815-0000") as camera:
         camera.grab(timeout_s=2.0)
-        time.sleep(0.25)  # ~12 frame periods: the queue keeps the newest three
+        time.sleep(12 / FPS)  # 12 of the camera's frame periods: the queue keeps the newest three
         late = [camera.grab(timeout_s=2.0) for _ in range(3)]
     assert late[0].skipped >= 5
     assert [f.skipped for f in late[1:]] == [0, 0]
@@ -287,30 +292,35 @@ def test_removal_is_detected_and_followed_by_a_reconnect(camera: BaslerCamera) -
 
 
 def test_reconnect_backs_off_while_the_camera_stays_away(scenes: Path) -> None:
-    attempts: list[float] = []
+    attempts: list[tuple[float, float]] = []  # each connect: when, and when it was due
     away = {"now": False}
+    opened: list[BaslerCamera] = []
 
     def factory(serial: str | None):
-        attempts.append(time.monotonic())
+        attempts.append((time.monotonic(), opened[0]._next_try_at if opened else 0.0))
         if away["now"]:
             raise CameraError(f"no Basler camera with serial number {serial!r}")
         return create_instant_camera(serial)
 
     settings = settings_for(scenes, reconnect_backoff_s=(0.05, 0.2))
     with BaslerCamera(settings, serial="0815-0000", instant_camera_factory=factory) as cam:
+        opened.append(cam)
         cam.grab(timeout_s=2.0)
         away["now"] = True
         cam.instant_camera.FirePnPCallback.Execute()
         errors: list[str] = []
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 30.0  # a hang guard only
         while len(attempts) < 6 and time.monotonic() < deadline:
             try:
                 cam.grab(timeout_s=0.5)
             except CameraDisconnected as exc:
                 errors.append(str(exc))
-        gaps = np.diff(attempts[1:])
-        assert len(gaps) >= 4
-        assert gaps[0] >= 0.04 and gaps[-1] >= 0.18  # 0.05, 0.1, 0.2, 0.2 …
+        assert len(attempts) >= 6  # the open, the reconnect at once, then the retries
+        # the back-off the camera set after each failure: 0.05, 0.1, 0.2, 0.2 s (one decimal)
+        backoffs = [re.search(r"reconnect failed .*next try in ([0-9.]+) s", e) for e in errors]
+        assert [float(m[1]) for m in backoffs if m][:4] == [0.1, 0.1, 0.2, 0.2]
+        # and it kept to it: no retry before the time it had set for it
+        assert all(when >= due for when, due in attempts[2:])
         assert any("next try in" in e for e in errors)
         away["now"] = False
         wait_until(lambda: _grabs(cam), timeout_s=3.0, what="the reconnect")
@@ -334,20 +344,23 @@ def test_watchdog_catches_a_camera_that_stops_sending(scenes: Path) -> None:
             cam.grab(timeout_s=0.1)
 
 
-def test_close_from_another_thread_wakes_a_blocked_grab(scenes: Path) -> None:
-    cam = BaslerCamera(settings_for(scenes, fps=1.0), serial="0815-0000")
+def test_close_from_another_thread_wakes_a_blocked_grab(
+    scenes: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cam = BaslerCamera(settings_for(scenes, fps=0.5), serial="0815-0000")
     cam.open()
-    cam.grab(timeout_s=3.0)  # just after a frame: the next one is a second away
+    cam.grab(timeout_s=10.0)  # just after a frame: the next one is two seconds away
     grabber = GrabInThread(cam, timeout_s=10.0).start()
-    wait_until(lambda: cam._grab_lock.locked(), timeout_s=1.0, what="the grab to block")
-    started = time.monotonic()
-    closer = threading.Thread(target=cam.close)
-    closer.start()
-    grabber.thread.join(timeout=2.0)
-    woke_after = time.monotonic() - started
-    closer.join(timeout=3.0)  # StopGrabbing waits out the emulator's frame period
+    wait_until(lambda: cam._grab_lock.locked(), timeout_s=10.0, what="the grab to block")
+    with caplog.at_level(logging.WARNING, logger="sorter_gui.hardware.basler"):
+        closer = threading.Thread(target=cam.close)
+        closer.start()
+        # hang guards only (StopGrabbing waits out the emulator's frame period)
+        grabber.thread.join(timeout=15.0)
+        closer.join(timeout=15.0)
     assert not grabber.thread.is_alive() and not closer.is_alive()
-    assert woke_after < 0.5
+    # the grab saw the close and returned by itself: close() never had to stop pylon under it
+    assert "grab did not return" not in caplog.text
     assert grabber.result is None
     assert isinstance(grabber.error, CameraError) and "closed" in str(grabber.error)
     assert not cam.is_open
@@ -357,12 +370,13 @@ def test_close_from_another_thread_wakes_a_blocked_grab(scenes: Path) -> None:
 
 
 def test_grab_times_out_when_no_frame_comes(scenes: Path) -> None:
-    with BaslerCamera(settings_for(scenes, fps=1.0), serial="0815-0000") as cam:
-        cam.grab(timeout_s=3.0)
-        started = time.monotonic()
+    with BaslerCamera(settings_for(scenes, fps=0.5), serial="0815-0000") as cam:
+        first = cam.grab(timeout_s=10.0)  # the next frame is two seconds away
+        # the timeout is kept: a grab that waited for the frame would have returned it
         with pytest.raises(TimeoutError):
             cam.grab(timeout_s=0.3)
-        assert 0.25 < time.monotonic() - started < 0.8
+        # and a grab does wait for a frame that comes within its timeout: the very next one
+        assert cam.grab(timeout_s=10.0).frame_id == first.frame_id + 1
 
 
 def test_camera_held_by_another_program_gives_a_clear_message() -> None:

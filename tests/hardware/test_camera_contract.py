@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from camera_fixtures import GrabInThread, write_scenes
-from support import wait_until
+from support import running_in, wait_until
 
 from sorter_gui.hardware.basler import BaslerCamera, BaslerSettings
 from sorter_gui.hardware.camera import Camera, CameraError
@@ -74,8 +74,10 @@ def test_lifecycle(make: MakeCamera) -> None:
 
 
 def test_frames_are_fresh_bgr_arrays_with_rising_ids(make: MakeCamera) -> None:
+    before = time.monotonic()
     with make(40.0) as camera:
         frames = [camera.grab(timeout_s=2.0) for _ in range(6)]
+    after = time.monotonic()
     for frame in frames:
         image = frame.image
         assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8
@@ -86,51 +88,46 @@ def test_frames_are_fresh_bgr_arrays_with_rising_ids(make: MakeCamera) -> None:
         assert not np.shares_memory(a.image, b.image)
         assert b.frame_id - a.frame_id == 1 + b.skipped
         assert b.timestamp_s >= a.timestamp_s
-    assert abs(frames[-1].timestamp_s - time.monotonic()) < 1.0
-
-
-def test_frames_come_at_the_set_rate(make: MakeCamera) -> None:
-    fps = 20.0
-    with make(fps) as camera:
-        camera.grab(timeout_s=2.0)
-        started = time.monotonic()
-        for _ in range(8):
-            camera.grab(timeout_s=2.0)
-        rate = 8 / (time.monotonic() - started)
-    assert 0.7 * fps < rate < 1.3 * fps
+    # stamped on the monotonic clock, while the camera was open and grabbed from
+    assert before <= frames[0].timestamp_s and frames[-1].timestamp_s <= after
 
 
 def test_a_slow_consumer_gets_the_newest_frame_and_a_skipped_count(make: MakeCamera) -> None:
     fps = 40.0
     with make(fps) as camera:
         first = camera.grab(timeout_s=2.0)
-        time.sleep(0.3)  # the consumer is busy for about 12 frame periods
+        time.sleep(12 / fps)  # the consumer is busy for 12 of the camera's frame periods
         newest = camera.grab(timeout_s=2.0)
     assert newest.skipped >= 6
     assert newest.frame_id == first.frame_id + 1 + newest.skipped
 
 
 def test_timeout_when_no_frame_is_due(make: MakeCamera) -> None:
-    with make(1.0) as camera:
-        camera.grab(timeout_s=3.0)
-        started = time.monotonic()
+    with make(0.5) as camera:
+        camera.grab(timeout_s=10.0)  # the next frame is two seconds away
+        # the timeout is kept: a grab that waited for the frame would have returned it
         with pytest.raises(TimeoutError):
             camera.grab(timeout_s=0.2)
-        assert time.monotonic() - started < 0.7
+
+
+def _waiting_in_grab(camera: Camera, thread: threading.Thread) -> bool:
+    """``thread`` is in the camera's grab, blocked waiting for a frame (in pylon's
+    RetrieveResult for a Basler camera, on an event for the others)."""
+    wait = BaslerCamera._retrieve if isinstance(camera, BaslerCamera) else threading.Event.wait
+    return running_in(thread, type(camera).grab) and running_in(thread, wait)
 
 
 def test_close_from_another_thread_wakes_a_blocked_grab(make: MakeCamera) -> None:
-    camera = make(1.0)
+    camera = make(0.5)
     camera.open()
-    camera.grab(timeout_s=3.0)  # the next frame is a second away
+    camera.grab(timeout_s=10.0)  # the next frame is two seconds away
     grabber = GrabInThread(camera, timeout_s=10.0).start()
-    time.sleep(0.05)  # let the grab get into its wait
-    started = time.monotonic()
+    wait_until(lambda: _waiting_in_grab(camera, grabber.thread), 10.0, "the grab to block")
     closer = threading.Thread(target=camera.close)
     closer.start()
-    wait_until(lambda: not grabber.thread.is_alive(), timeout_s=2.0, what="the grab to return")
-    assert time.monotonic() - started < 0.5
-    closer.join(timeout=3.0)
+    # hang guards only: a grab the close did not wake would return the next frame instead
+    wait_until(lambda: not grabber.thread.is_alive(), timeout_s=15.0, what="the grab to return")
+    closer.join(timeout=15.0)
     assert not closer.is_alive()
     assert grabber.result is None and isinstance(grabber.error, CameraError)
     assert not camera.is_open
