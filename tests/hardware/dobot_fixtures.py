@@ -42,6 +42,14 @@ def dobot(emulator: DobotEmulator) -> Iterator[DobotMagician]:
     arm.close()
 
 
+def arm_settled(emu: DobotEmulator) -> bool:
+    """Nothing moves and nothing more can start on the emulated arm: its queue is empty, stopped
+    or held by an alarm (read first), and no motion runs (read after). Final once no client is
+    left to send it anything, so no wait for "nothing else happens" is needed then."""
+    held = emu.queue_length == 0 or not emu.running or bool(emu.alarms)
+    return held and not emu.is_moving
+
+
 class SilentPort:
     """A raw pty with nothing behind it, or a babbling one (``garbage`` bytes every 5 ms)."""
 

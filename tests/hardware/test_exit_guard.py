@@ -6,9 +6,9 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
-import time
 
 import pytest
+from dobot_fixtures import arm_settled
 from support import wait_until
 
 from sorter_gui.hardware.dobot import DobotEmulator
@@ -65,7 +65,7 @@ def test_an_uncaught_exception_stops_the_arm_first(where: str) -> None:
         stop_logged = err.index("stopping the arm")
         assert stop_logged < err.index("Traceback")  # the arm first, then the traceback
         assert (p.Cmd.QUEUE_FORCE_STOP, 1) in [f.key for f in emu.received]
-        wait_until(lambda: not emu.is_moving, 2.0, "the arm to stop")
-        time.sleep(0.2)
+        # the process has exited: once the arm has settled, nothing can start on it any more
+        wait_until(lambda: arm_settled(emu), 10.0, "the arm to stop")
         moves = [e for e in emu.executed if e.cmd is p.Cmd.PTP_CMD]
         assert moves[-1].status == "aborted" and emu.pose.x < 299.0
