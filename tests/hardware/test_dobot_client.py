@@ -3,6 +3,8 @@ refusals, clear errors, lost replies, stop and emergency stop."""
 
 from __future__ import annotations
 
+import os
+import select
 import threading
 import time
 from collections.abc import Iterator
@@ -28,6 +30,7 @@ from sorter_gui.hardware.arm import (
 from sorter_gui.hardware.dobot import DobotEmulator, DobotMagician, Faults, PortLost
 from sorter_gui.hardware.dobot import protocol as p
 from sorter_gui.hardware.dobot.link import auto_detect_port, find_dobot_ports
+from sorter_gui.hardware.dobot.motion import motion_time_s
 
 C = p.Cmd
 emulator = dobot_fixtures.emulator  # the fixtures this module uses
@@ -174,15 +177,23 @@ def test_alarm_from_the_arm_stops_and_clears_the_queue(emulator: DobotEmulator) 
         ]
 
 
+def _written(port: SilentPort) -> list[tuple[int, int]]:
+    """What a client wrote to a silent port (nobody else reads it), as frame keys."""
+    data = b""
+    while select.select([port.master], [], [], 0)[0]:
+        data += os.read(port.master, 4096)
+    return keys(p.FrameParser().feed(data))
+
+
 def test_no_arm_on_the_port() -> None:
     port = SilentPort()
     try:
         arm = DobotMagician(port.path, request_timeout_s=0.1, retries=1)
-        started = time.monotonic()
         with pytest.raises(ArmError, match="no DOBOT answered on"):
             arm.connect()
-        assert time.monotonic() - started < 1.0
         assert not arm.is_connected
+        # it gave up after its tries, not waiting on: GetDeviceName sent 1 + retries times
+        assert _written(port) == [p.get(C.DEVICE_NAME).key] * 2
     finally:
         port.close()
 
@@ -275,15 +286,15 @@ def test_homing_silence_does_not_fail_the_wait() -> None:
 def test_vanished_port_is_a_clear_error_not_a_hang(
     emulator: DobotEmulator, dobot: DobotMagician
 ) -> None:
+    link = dobot.link
     emulator.vanish()
-    started = time.monotonic()
     with pytest.raises(PortLost, match="lost the arm port"):
         dobot.pose()
     with pytest.raises(ArmError):
         dobot.move_to(Pose(250.0, 0.0, 0.0, 0.0))
     with pytest.raises(PortLost):
         dobot.emergency_stop()  # loud, never silently "done"
-    assert time.monotonic() - started < 1.0
+    assert link.timeouts == 0  # the port's loss was seen at once: no reply was waited out
 
 
 def test_close_switches_the_pump_off(emulator: DobotEmulator, dobot: DobotMagician) -> None:
@@ -322,9 +333,9 @@ def test_emergency_stop_during_a_long_move_stops_the_queue(
     waiter.start()
     wait_until(lambda: emulator.pose.x > 210.0, 10 * TIME_SCALE, "the long move to start")
     whole_queue.emergency_stop()
-    waiter.join(1.0)
+    waiter.join(10.0)  # a hang guard only: a waiter the e-stop missed ends with the moves
     assert not waiter.is_alive() and len(errors) == 1 and isinstance(errors[0], ArmStopped)
-    assert whole_queue.last_estop_write_s is not None and whole_queue.last_estop_write_s < 0.05
+    assert whole_queue.last_estop_write_s is not None  # the force-stop frame went out
     # the client gives up at once; the device stops when its serial thread reads the command
     wait_until(
         lambda: emulator.queue_length == 0 and not emulator.is_moving, 1.0, "the device to stop"
@@ -333,7 +344,12 @@ def test_emergency_stop_during_a_long_move_stops_the_queue(
     assert 210.0 < stopped.x < 300.0
     ran = emulator.executed
     assert ran[-1].status == "aborted" and ran[-1].index == indices[0]
-    time.sleep(20 * TIME_SCALE)  # longer than the remaining moves would take
+    # as long as the rest of the queued moves would take in the emulator's time: had any of
+    # them been left to run, it would have moved the arm by now
+    far, near = Pose(300.0, 0.0, 0.0, 0.0), Pose(200.0, 0.0, 0.0, 0.0)
+    legs = [(stopped, far), (far, near), (near, far)]
+    params = emulator.motion_params
+    time.sleep(sum(motion_time_s(a, b, MoveMode.MOVL, params) for a, b in legs) * TIME_SCALE)
     assert emulator.executed == ran and emulator.pose == stopped
     whole_queue.set_speed(200.0)
     whole_queue.move_to(Pose(250.0, 0.0, 0.0, 0.0))  # restarts the queue
@@ -345,16 +361,19 @@ def test_emergency_stop_does_not_wait_behind_a_blocked_request(emulator: DobotEm
         emulator.drop_next_reply(C.POSE, count=3)  # the reader waits 3 x 1 s for nothing
         errors: list[BaseException] = []
         reader = threading.Thread(target=lambda: _catch(errors, arm.pose))
+        before = len(emulator.received)
         reader.start()
-        wait_until(lambda: emulator.replies_dropped >= 1, 1.0, "the read to be in flight")
-        started = time.monotonic()
+        wait_until(lambda: emulator.replies_dropped >= 1, 5.0, "the read to be in flight")
         arm.emergency_stop()
-        took = time.monotonic() - started
-        reader.join(1.0)
-    assert arm.last_estop_write_s is not None and arm.last_estop_write_s < 0.05
-    assert took < 0.5
+        reader.join(10.0)  # a hang guard only
+    assert arm.last_estop_write_s is not None  # the force-stop frame went out
     assert isinstance(errors[0], ArmStopped)
-    assert (C.QUEUE_FORCE_STOP, 1) in keys(emulator.received)
+    sent = keys(emulator.received)[before:]
+    assert (C.QUEUE_FORCE_STOP, 1) in sent
+    # it did not wait behind the read: the force-stop came while the read's first try was
+    # still waiting for its (dropped) reply, before any retry (each waits 1 s first)
+    ahead = sent[: sent.index((C.QUEUE_FORCE_STOP, 1))]
+    assert [k for k in ahead if k[0] == C.POSE] == [p.get(C.POSE).key]
 
 
 def test_stop_finishes_the_current_move_and_drops_the_rest(

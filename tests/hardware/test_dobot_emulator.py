@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import types
 from collections.abc import Iterator
 
 import pytest
@@ -12,6 +13,7 @@ from support import wait_until
 
 from sorter_gui.hardware.arm import GripperState, Pose
 from sorter_gui.hardware.dobot import DobotEmulator, Faults
+from sorter_gui.hardware.dobot import emulator as emulator_module
 from sorter_gui.hardware.dobot import protocol as p
 
 
@@ -35,6 +37,28 @@ class Raw:
 
     def close(self) -> None:
         self.serial.close()
+
+
+def _received_at(emu: DobotEmulator, request: p.Frame) -> float:
+    """When the emulator parsed the (last) ``request`` like this one, on its monotonic clock."""
+    at = [t for f, t in zip(emu.received, emu.received_at, strict=True) if f.key == request.key]
+    return at[-1]
+
+
+def _reply_delays(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The waits the emulator puts before its replies (injected delay, wire time), as it sleeps
+    them: the delay checked as the emulator's own, not as the machine's."""
+    delays: list[float] = []
+    real = emulator_module.time
+
+    def sleep(seconds: float) -> None:
+        delays.append(seconds)
+        real.sleep(seconds)
+
+    monkeypatch.setattr(
+        emulator_module, "time", types.SimpleNamespace(monotonic=real.monotonic, sleep=sleep)
+    )
+    return delays
 
 
 @pytest.fixture
@@ -65,11 +89,13 @@ def test_queued_commands_wait_for_start_and_run_in_order(raw: tuple[DobotEmulato
     indices = [p.unpack_u64(a.params) for a in acks if a is not None]
     assert indices == [1, 2, 3]
     assert client.ask(p.get(p.Cmd.QUEUE_LEFT_SPACE)).params == p.pack_u32(29)  # type: ignore[union-attr]
-    time.sleep(5 * TIME_SCALE)  # 5x the time these commands take: nothing runs before StartExec
     assert emu.executed == [] and emu.current_index == 0
     assert client.ask(p.queue_control(p.Cmd.QUEUE_START)) == p.Frame(240, 0x01)
+    start_at = _received_at(emu, p.queue_control(p.Cmd.QUEUE_START))
     wait_until(lambda: emu.current_index == 3, 2.0, "the three commands to run")
     assert [e.index for e in emu.executed] == [1, 2, 3]
+    # nothing ran before StartExec: each command started once the start had come in
+    assert all(e.started >= start_at for e in emu.executed)
     assert emu.gripper is GripperState.CLOSED
     assert emu.pose == Pose(250, 40, 0, 5)
     reply = client.ask(p.get(p.Cmd.QUEUE_CURRENT_INDEX))
@@ -82,13 +108,15 @@ def test_unreachable_target_alarms_and_pauses_the_queue(raw: tuple[DobotEmulator
     client.ask(p.ptp(p.PtpMode.MOVJ_XYZ, 400, 0, 0, 0))  # beyond the 320 mm reach
     client.ask(p.ptp(p.PtpMode.MOVJ_XYZ, 220, 0, 0, 0))
     wait_until(lambda: emu.alarms != (), 1.0, "the alarm")
-    time.sleep(5 * TIME_SCALE)  # 5x the time the second move would take if it were not paused
     assert emu.current_index == 0 and emu.queue_length == 1  # paused, never executed
     alarms = client.ask(p.get(p.Cmd.ALARMS))
     assert alarms is not None and p.unpack_alarms(alarms.params) == (0x11,)
     assert client.ask(p.clear_alarms()) == p.Frame(20, 0x01)
+    cleared_at = _received_at(emu, p.clear_alarms())
     wait_until(lambda: emu.current_index == 2, 1.0, "the queue to resume")
     assert [e.status for e in emu.executed] == ["alarm", "done"]
+    # the queue held the second move until the alarm was cleared: it started only after that
+    assert emu.executed[1].started >= cleared_at
 
 
 def test_force_stop_aborts_the_motion_and_keeps_the_queue(raw: tuple[DobotEmulator, Raw]) -> None:
@@ -142,15 +170,15 @@ def test_fault_injection_drops_and_corrupts_replies() -> None:
     assert emu.replies_dropped > 5
 
 
-def test_forced_drop_and_delay() -> None:
+def test_forced_drop_and_delay(monkeypatch: pytest.MonkeyPatch) -> None:
+    delays = _reply_delays(monkeypatch)
     with DobotEmulator(faults=Faults(delay_s=0.05)) as emu:
         client = Raw(emu.port)
         emu.drop_next_reply(p.Cmd.POSE)
         assert client.ask(p.get(p.Cmd.POSE), timeout_s=0.2) is None
-        started = time.monotonic()
         assert client.ask(p.get(p.Cmd.POSE)) is not None
-        assert time.monotonic() - started >= 0.05
         client.close()
+    assert delays == [0.05]  # the delayed reply waited its 0.05 s; the dropped one was not sent
 
 
 def test_vanished_port_fails_the_client() -> None:
@@ -175,10 +203,11 @@ def test_incremental_cartesian_modes_move_relative(raw: tuple[DobotEmulator, Raw
     assert [e.target for e in emu.executed] == [Pose(220, -10, 20, 5), Pose(250, 0, 0, 0)]
 
 
-def test_wire_time_at_a_baud_rate() -> None:
-    with DobotEmulator(baudrate=9600) as emu:  # GetPose: 6 + 38 bytes = 46 ms at 9600 baud
+def test_wire_time_at_a_baud_rate(monkeypatch: pytest.MonkeyPatch) -> None:
+    delays = _reply_delays(monkeypatch)
+    with DobotEmulator(baudrate=9600) as emu:
         client = Raw(emu.port)
-        started = time.monotonic()
         assert client.ask(p.get(p.Cmd.POSE)) is not None
-        assert time.monotonic() - started >= 0.044
         client.close()
+    # GetPose: 6 + 38 bytes of 10 bits (8N1) on the wire, 46 ms at 9600 baud, before the reply
+    assert delays == [pytest.approx((6 + 38) * 10 / 9600)]

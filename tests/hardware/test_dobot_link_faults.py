@@ -6,7 +6,6 @@ operation ran to its end; an alarm mid-motion stops the arm and names its codes.
 from __future__ import annotations
 
 import threading
-import time
 
 import dobot_fixtures
 import pytest
@@ -176,8 +175,7 @@ def test_a_short_garbage_burst_is_survived(emulator: DobotEmulator, arm: DobotMa
     emulator.set_link_fault("garbage")
     timer = threading.Timer(0.3, emulator.set_link_fault, args=(None,))  # shorter than link_lost_s
     timer.start()
-    started = time.monotonic()
     arm.move_to(Pose(260.0, 30.0, 0.0, 0.0))
     timer.join()
     assert emulator.pose == Pose(260.0, 30.0, 0.0, 0.0)
-    assert time.monotonic() - started < LINK_LOST_S + 2.0
+    assert arm.link.garbage_bytes > 0  # the burst hit the move, which still got there

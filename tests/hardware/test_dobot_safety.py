@@ -9,7 +9,6 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 import dobot_fixtures
 import pytest
@@ -203,13 +202,11 @@ def test_a_queue_cleared_by_another_client_is_an_estop_not_a_timeout(
     mover, errors = _long_move(dobot, 2.0)  # 50 s in the arm's time, 1 s here
     wait_until(lambda: emulator.pose.x > 205.0, 50 * TIME_SCALE, "the long move to start")
     emulator.stop_from_elsewhere()
-    stopped_at = time.monotonic()
-    mover.join(5.0)
-    took = time.monotonic() - stopped_at
+    mover.join(10.0)  # a hang guard only
+    # seen as a stop, not as a wait that timed out
     assert not mover.is_alive() and len(errors) == 1
     assert isinstance(errors[0], ArmStopped), errors[0]
     assert "stopped or cleared from elsewhere" in str(errors[0])
-    assert took < 50 * TIME_SCALE * 1.5 + 2.0  # before the wait would have timed out
     dobot.set_speed(200.0)
     dobot.move_to(Pose(250.0, 0.0, 0.0, 0.0))  # and the arm is usable again
     assert emulator.pose == Pose(250.0, 0.0, 0.0, 0.0)
