@@ -28,6 +28,8 @@ from sorter_gui.hardware.arm import (
     grasp_angle_error,
 )
 from sorter_gui.hardware.dobot import DobotEmulator
+from sorter_gui.hardware.dobot import protocol as p
+from sorter_gui.hardware.dobot.motion import motion_time_s
 
 TIME_SCALE = 0.05
 START = Pose(220.0, 0.0, 0.0, 0.0)
@@ -38,21 +40,51 @@ class Backend:
     arm: Arm
     raise_alarm: Callable[[int], None]
     time_scale: float
+    #: the waits the arm itself ran to their end so far, in its own (unscaled) seconds
+    waits: Callable[[], list[float]]
+    #: the seconds (the arm's own) a move takes on the timing the arm now runs moves with
+    motion_time: Callable[[Pose, Pose, MoveMode], float]
 
 
 def _dobot() -> Iterator[Backend]:
     with DobotEmulator(time_scale=TIME_SCALE) as emu:
         arm = make_client(emu)
         with arm:
-            yield Backend(arm, emu.raise_alarm, TIME_SCALE)
+            yield Backend(
+                arm,
+                emu.raise_alarm,
+                TIME_SCALE,
+                waits=lambda: [
+                    e.wait_ms / 1000
+                    for e in emu.executed
+                    if e.cmd is p.Cmd.WAIT_CMD and e.status == "done"
+                ],
+                motion_time=lambda a, b, mode: motion_time_s(a, b, mode, emu.motion_params),
+            )
 
 
 def _sim() -> Iterator[Backend]:
     from sorter_gui.sim import SimArm, SimWorld
 
-    arm = SimArm(SimWorld(), time_scale=TIME_SCALE)
+    class NotingSimArm(SimArm):
+        """The simulated arm, noting each wait on its clock that ran to its end."""
+
+        waited: list[float]
+
+        def _wait(self, seconds: float, what: str) -> None:
+            super()._wait(seconds, what)  # raises ArmStopped when cut short
+            self.waited.append(seconds)
+
+    arm = NotingSimArm(SimWorld(), time_scale=TIME_SCALE)
+    arm.waited = []
     with arm:
-        yield Backend(arm, arm.raise_alarm, TIME_SCALE)
+        yield Backend(
+            arm,
+            arm.raise_alarm,
+            TIME_SCALE,
+            waits=lambda: list(arm.waited),
+            motion_time=lambda a, b, mode: arm.motion_time(a, b, mode) / arm.time_scale,
+        )
 
 
 @pytest.fixture(params=["dobot-emulator", "sim"])
@@ -137,9 +169,10 @@ def test_gripper_states(backend: Backend, state: GripperState) -> None:
 
 
 def test_dwell_takes_the_scaled_time(backend: Backend) -> None:
-    started = time.monotonic()
+    before = len(backend.waits())
     backend.arm.dwell(1.0)
-    assert time.monotonic() - started >= 1.0 * backend.time_scale * 0.9
+    # the arm itself waited the whole second (of its own time, scaled) before dwell returned
+    assert backend.waits()[before:] == [pytest.approx(1.0)]
     with pytest.raises(ValueError, match="dwell"):
         backend.arm.dwell(-1.0)
 
@@ -149,10 +182,14 @@ def test_set_speed_changes_the_motion_time(backend: Backend) -> None:
     arm.move_to(START, MoveMode.MOVL)
     with pytest.raises(ValueError, match="speed"):
         arm.set_speed(0.0)
+    target = Pose(300.0, 0.0, 0.0, 0.0)
+    before = backend.motion_time(START, target, MoveMode.MOVL)
     arm.set_speed(25.0, 1000.0)
-    started = time.monotonic()
-    arm.move_to(Pose(300.0, 0.0, 0.0, 0.0), MoveMode.MOVL)  # 80 mm at 25 mm/s: 3.2 s
-    assert time.monotonic() - started >= 80 / 25 * backend.time_scale * 0.9
+    # the arm now runs the move on the new speed: 80 mm at 25 mm/s, ramps at 1000 mm/s^2
+    assert backend.motion_time(START, target, MoveMode.MOVL) == pytest.approx(80 / 25 + 25 / 1000)
+    assert before < 80 / 25
+    arm.move_to(target, MoveMode.MOVL)
+    assert close_to(arm.pose(), target)
 
 
 def test_alarm_blocks_motion_until_cleared(backend: Backend) -> None:
