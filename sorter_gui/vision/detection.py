@@ -4,7 +4,7 @@ Directions are the paper's four classes, measured counter-clockwise on screen fr
 +u axis (image v points down): 0 = horizontal, 1 = 45°, 2 = vertical, 3 = 135°.
 
 ``Detection.category`` is an index into the detector's own parts: ``detector.part_names`` (or
-``detector.catalogue``, a :class:`sorter_gui.catalogue.Catalogue`) turns it into a name.
+``detector.catalogue``, a :class:`sorter_gui.domain.catalogue.Catalogue`) turns it into a name.
 ``CATEGORIES`` is the paper's three parts: the default catalogue (the simulated cell's, and that
 of a detector that does not say).
 """

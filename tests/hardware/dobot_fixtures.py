@@ -10,9 +10,8 @@ import contextlib
 import os
 import select
 import threading
-import time
 import tty
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -43,13 +42,12 @@ def dobot(emulator: DobotEmulator) -> Iterator[DobotMagician]:
     arm.close()
 
 
-def wait_until(condition: Callable[[], bool], timeout_s: float, what: str) -> None:
-    """Poll ``condition`` until true; fail naming ``what`` after ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s:.2f} s waiting for {what}")
-        time.sleep(0.002)
+def arm_settled(emu: DobotEmulator) -> bool:
+    """Nothing moves and nothing more can start on the emulated arm: its queue is empty, stopped
+    or held by an alarm (read first), and no motion runs (read after). Final once no client is
+    left to send it anything, so no wait for "nothing else happens" is needed then."""
+    held = emu.queue_length == 0 or not emu.running or bool(emu.alarms)
+    return held and not emu.is_moving
 
 
 class SilentPort:

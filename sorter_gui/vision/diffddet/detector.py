@@ -158,7 +158,7 @@ def load_detector(
 
     ``detector.part_names`` / ``detector.catalogue`` are the parts the checkpoint records (the
     paper's three for a version-1 file); compare them with the cell's using
-    :func:`sorter_gui.catalogue.check_catalogue`."""
+    :func:`sorter_gui.domain.catalogue.check_catalogue`."""
     try:
         torch_device = torch.device(device)
     except (RuntimeError, TypeError) as exc:
