@@ -9,7 +9,9 @@ import time
 from dataclasses import asdict
 from typing import Any
 
-from sorter_gui.cell.records import PICK_FIELDS, JobRecords, PickRecord, seen_as_left
+from sorter_gui.cell.record_types import PICK_FIELDS, PickRecord
+from sorter_gui.cell.records import JobRecords
+from sorter_gui.cell.records_owner import seen_as_left
 from sorter_gui.domain.states import PickStatus
 
 # the record's columns a reader is shown, the run first

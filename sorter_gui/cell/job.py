@@ -44,7 +44,8 @@ from sorter_gui.cell.job_settings import (
     PlanFn,
 )
 from sorter_gui.cell.job_tally import JobTally, settled_counts, status_counts
-from sorter_gui.cell.records import JobRecords, PickRecord
+from sorter_gui.cell.record_types import PickRecord
+from sorter_gui.cell.records import JobRecords
 from sorter_gui.cell.tasks import PickTask, tasks_from_detections
 from sorter_gui.domain.arm import ArmError
 from sorter_gui.domain.states import JobEventKind, JobState, PickStatus, RoundKind

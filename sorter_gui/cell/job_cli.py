@@ -24,7 +24,8 @@ from sorter_gui.cell.history import job_data, job_table, jobs_data, jobs_table
 from sorter_gui.cell.job import SortJob
 from sorter_gui.cell.job_events import PickOutcome, PlannedRound, settled_text
 from sorter_gui.cell.planner_service import plan_function
-from sorter_gui.cell.records import JobRecords, PickRecord, RecordsError
+from sorter_gui.cell.record_types import PickRecord
+from sorter_gui.cell.records import JobRecords, RecordsError
 from sorter_gui.cell.sim_table import keep_world_beside
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.cli_common import integer

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from psygnal import Signal, SignalGroup
 
-from sorter_gui.cell.records import PickRecord
+from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.domain.states import JobState, PickStatus
 from sorter_gui.hardware.camera import Frame

@@ -14,14 +14,9 @@ from typing import Any
 from sorter_gui.cell.frame_jpeg import encode_jpeg
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_events import PickOutcome, settled_text
-from sorter_gui.cell.records import (
-    JobRecords,
-    PickRecord,
-    RecordOp,
-    RecordsUnavailable,
-    RoundRecord,
-    owner_of_this_process,
-)
+from sorter_gui.cell.record_types import PickRecord, RecordOp, RoundRecord
+from sorter_gui.cell.records import JobRecords, RecordsUnavailable
+from sorter_gui.cell.records_owner import owner_of_this_process
 from sorter_gui.cell.records_writer import RecordsWriter
 from sorter_gui.cell.resume import pending_attempts, settle_pending
 from sorter_gui.cell.tasks import PickTask

@@ -9,7 +9,7 @@ from dataclasses import replace
 from typing import Any
 
 from sorter_gui.cell.job_events import JobCounts, JobEvents, PickOutcome
-from sorter_gui.cell.records import PickRecord
+from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.domain.states import PHASES, JobState, PickStatus
 from sorter_gui.vision.detection import NUM_DIRECTIONS

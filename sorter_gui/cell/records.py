@@ -12,17 +12,21 @@ from __future__ import annotations
 import json
 import logging
 import os
-import socket
 import sqlite3
-import sys
 import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
-from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from sorter_gui.cell.record_types import PICK_SQL_COLUMNS, PickRecord, RecordOp, RoundRecord
+from sorter_gui.cell.records_owner import (
+    owner_alive,
+    owner_name,
+    owner_of_this_process,
+    seen_as_left,
+)
 from sorter_gui.cell.records_schema import (
     EXPECTED,
     RecordsError,
@@ -31,138 +35,10 @@ from sorter_gui.cell.records_schema import (
     unavailable,
 )
 from sorter_gui.domain.states import LIVE_STATES, PickStatus, RecordedState
-from sorter_gui.hardware.port_lock import pid_alive
 
 log = logging.getLogger(__name__)
 
-__all__ = [
-    "JobRecords",
-    "PickRecord",
-    "RecordOp",
-    "RecordsError",
-    "RecordsUnavailable",
-    "RoundRecord",
-]
-
-
-@dataclass(frozen=True)
-class PickRecord:
-    job_id: int
-    round: int
-    seq: int
-    part: str
-    category: str
-    direction: int
-    x_mm: float
-    y_mm: float
-    r_deg: float
-    status: str
-    error: str | None
-    seconds: float
-    session: int = 0
-    angle_deg: float | None = None
-    score: float | None = None
-    box: tuple[float, float, float, float] | None = None
-
-    @property
-    def key(self) -> tuple[int, int, int, int]:
-        return (self.job_id, self.session, self.round, self.seq)
-
-    def with_status(self, status: str, error: str | None = None) -> PickRecord:
-        return PickRecord(**{**asdict(self), "status": status, "error": error, "box": self.box})
-
-
-PICK_FIELDS = tuple(f.name for f in fields(PickRecord))  # the picks table's columns, in order
-_PICK_COLUMNS = ", ".join(PICK_FIELDS)
-
-
-@dataclass(frozen=True)
-class RoundRecord:
-    """The frame a round's picks were planned from. ``kind``: ``detect`` (the job's first
-    frame) or ``verify`` (the verification after round - 1, which planned this round)."""
-
-    job_id: int
-    session: int
-    round: int
-    kind: str
-    captured_at: float
-    frame_id: int | None
-    width: int
-    height: int
-    detections: list[dict[str, Any]] = field(default_factory=list)
-    image: bytes | None = None  # JPEG
-
-
-@dataclass(frozen=True)
-class RecordOp:
-    """One write, as data: kept and retried while the database is unavailable."""
-
-    kind: str  # pick, state, finish, event, round
-    args: dict[str, Any]
-
-    def to_json(self) -> str:
-        args = dict(self.args)
-        if self.kind == "pick":
-            args["record"] = asdict(args["record"])
-        return json.dumps({"kind": self.kind, "args": args}, default=str)
-
-    @staticmethod
-    def from_json(line: str) -> RecordOp:
-        data = json.loads(line)
-        args = dict(data["args"])
-        if data["kind"] == "pick":
-            rec = dict(args["record"])
-            rec["box"] = None if rec.get("box") is None else tuple(rec["box"])
-            args["record"] = PickRecord(**rec)
-        return RecordOp(str(data["kind"]), args)
-
-
-# --- the process that owns a running job ---------------------------------------------
-
-
-def _process_start(pid: int) -> str | None:
-    """The kernel's start time of ``pid`` (Linux), None where unknown or the process is gone
-    (a zombie counts as gone)."""
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    rest = text.rsplit(")", 1)[-1].split()
-    if not rest or rest[0] in ("Z", "X"):
-        return None
-    return rest[19] if len(rest) > 19 else None
-
-
-def _program() -> str:
-    argv = getattr(sys, "orig_argv", sys.argv)
-    if "-m" in argv[:-1]:
-        return argv[argv.index("-m") + 1]
-    return Path(sys.argv[0]).name or "python"
-
-
-def owner_of_this_process() -> dict[str, Any]:
-    return {
-        "host": socket.gethostname(),
-        "pid": os.getpid(),
-        "start": _process_start(os.getpid()),
-        "program": _program(),
-    }
-
-
-def owner_alive(owner: dict[str, Any] | None) -> bool:
-    """Whether the process that wrote ``owner`` still runs (a job of another host counts as
-    alive: there is no telling from here)."""
-    if not owner:
-        return False
-    if owner.get("host") != socket.gethostname():
-        return True
-    pid = int(owner.get("pid") or 0)
-    if pid <= 0:
-        return False
-    if Path("/proc/self/stat").exists():
-        start = _process_start(pid)
-        return start is not None and (owner.get("start") in (None, start))
-    return pid_alive(pid)
+__all__ = ["JobRecords", "RecordsError", "RecordsUnavailable"]
 
 
 # --- the database ----------------------------------------------------------------------
@@ -399,7 +275,7 @@ class JobRecords:
         )
         with self._write() as conn:
             conn.execute(
-                f"INSERT INTO picks ({_PICK_COLUMNS}, recorded_at)"
+                f"INSERT INTO picks ({PICK_SQL_COLUMNS}, recorded_at)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
                 " ON CONFLICT (job_id, session, round, seq) DO UPDATE SET status = excluded.status,"
                 " error = excluded.error, seconds = excluded.seconds,"
@@ -476,7 +352,7 @@ class JobRecords:
             owner = json.loads(owner_json) if owner_json else None
             if owner_alive(owner):
                 continue
-            reason = f"{_owner_name(owner)} ended while the job was {state} (killed or crashed)"
+            reason = f"{owner_name(owner)} ended while the job was {state} (killed or crashed)"
             now = time.time()
             with self._write() as conn:
                 _interrupt_open_picks(conn, job_id)
@@ -543,7 +419,7 @@ class JobRecords:
 
     def picks(self, job_id: int) -> list[PickRecord]:
         rows = self._read(
-            f"SELECT {_PICK_COLUMNS} FROM picks WHERE job_id = ? ORDER BY session, round, seq",
+            f"SELECT {PICK_SQL_COLUMNS} FROM picks WHERE job_id = ? ORDER BY session, round, seq",
             (job_id,),
         )
         return [_pick_record(row) for row in rows]
@@ -571,28 +447,12 @@ class JobRecords:
         return [{"at": r[0], "kind": r[1], "text": r[2]} for r in rows]
 
 
-def seen_as_left(job: dict[str, Any], owner: dict[str, Any] | None) -> dict[str, Any]:
-    """``job`` as a reader should see it: one left ``running`` / ``paused`` by a process that is
-    gone is ``interrupted`` (the next start of a job marks it so in the file)."""
-    if job["state"] in LIVE_STATES and not owner_alive(owner):
-        job = {
-            **job,
-            "state": RecordedState.INTERRUPTED.value,
-            "reason": f"{_owner_name(owner)} is gone; resume it",
-        }
-    return job
-
-
 def _interrupt_open_picks(conn: sqlite3.Connection, job_id: int) -> None:
     """The job's attempts left ``picking`` by a process that is gone are ``interrupted``."""
     conn.execute(
         "UPDATE picks SET status = ? WHERE job_id = ? AND status = ?",
         (PickStatus.INTERRUPTED, job_id, PickStatus.PICKING),
     )
-
-
-def _owner_name(owner: dict[str, Any] | None) -> str:
-    return f"{owner.get('program')} (pid {owner.get('pid')})" if owner else "its process"
 
 
 def _job_dict(row: tuple[Any, ...]) -> dict[str, Any]:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import logging
 
-from sorter_gui.cell.records import JobRecords, RecordOp, RecordsUnavailable
+from sorter_gui.cell.record_types import RecordOp
+from sorter_gui.cell.records import JobRecords, RecordsUnavailable
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from sorter_gui.cell.records import PickRecord
+from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.domain.states import PENDING_STATUSES, PickStatus
 

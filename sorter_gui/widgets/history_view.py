@@ -26,7 +26,8 @@ from PySide6.QtWidgets import (
 )
 
 from sorter_gui.cell.history import counts_text, duration, picks_csv, when
-from sorter_gui.cell.records import JobRecords, PickRecord, RecordsError, RoundRecord
+from sorter_gui.cell.record_types import PickRecord, RoundRecord
+from sorter_gui.cell.records import JobRecords, RecordsError
 from sorter_gui.domain.catalogue import Catalogue
 from sorter_gui.fileio import atomic_write_text
 from sorter_gui.widgets.style import STATUS_COLORS, category_color

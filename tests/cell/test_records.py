@@ -9,13 +9,9 @@ import pytest
 from support import records_locked
 
 from sorter_gui.cell.history import job_data, jobs_data
-from sorter_gui.cell.records import (
-    JobRecords,
-    PickRecord,
-    RecordOp,
-    RecordsError,
-    owner_of_this_process,
-)
+from sorter_gui.cell.record_types import PickRecord, RecordOp
+from sorter_gui.cell.records import JobRecords, RecordsError
+from sorter_gui.cell.records_owner import owner_of_this_process
 from sorter_gui.cell.records_schema import APPLICATION_ID, SCHEMA_VERSION
 from sorter_gui.cell.records_writer import RecordsWriter
 

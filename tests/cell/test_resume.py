@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sorter_gui.cell.records import PickRecord
+from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.resume import pending_attempts, settle_pending
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.domain.catalogue import PAPER_PARTS

@@ -15,7 +15,7 @@ from support import UnpluggableCamera, records_locked
 
 from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.job import JobState
-from sorter_gui.cell.records import owner_of_this_process
+from sorter_gui.cell.records_owner import owner_of_this_process
 from sorter_gui.cell.services import make_services
 from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
 from sorter_gui.widgets.history_view import HistoryView
