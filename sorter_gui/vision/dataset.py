@@ -33,14 +33,13 @@ from typing import Any
 import cv2
 import numpy as np
 
-from sorter_gui.fileio import atomic_write_bytes, atomic_write_json, read_text
+from sorter_gui.fileio import IMAGE_SUFFIXES, atomic_write_bytes, atomic_write_json, read_text
 from sorter_gui.vision.dataset_checks import content_problems, parse_categories, parse_coco
 from sorter_gui.vision.dataset_records import (
     ANGLE_SLACK_DEG,
     ANNOTATIONS_FILE,
     BOX_SLACK_PX,
     CATEGORY_IDS,
-    IMAGE_SUFFIXES,
     Annotation,
     DatasetError,
     ImageEntry,
@@ -56,7 +55,6 @@ __all__ = [
     "ANNOTATIONS_FILE",
     "BOX_SLACK_PX",
     "CATEGORY_IDS",
-    "IMAGE_SUFFIXES",
     "Annotation",
     "CocoDataset",
     "DatasetError",

@@ -5,11 +5,11 @@ annotation and what was expected.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sorter_gui.domain.angles import axial_difference
+from sorter_gui.fileio import is_int, is_number
 from sorter_gui.vision.dataset_records import (
     ANGLE_SLACK_DEG,
     ANNOTATIONS_FILE,
@@ -51,12 +51,12 @@ def parse_coco(
         image_id, file_name = raw.get("id"), raw.get("file_name")
         width, height = raw.get("width"), raw.get("height")
         bad = []
-        if not _is_int(image_id):
+        if not is_int(image_id):
             bad.append("'id' must be an integer")
         if not isinstance(file_name, str) or not file_name:
             bad.append("'file_name' must be a non-empty string")
         for key, value in (("width", width), ("height", height)):
-            if not _is_int(value) or value <= 0:
+            if not is_int(value) or value <= 0:
                 bad.append(f"'{key}' must be a positive integer (got {value!r})")
         if bad:
             problems.append(f"{where}: " + "; ".join(bad))
@@ -74,26 +74,26 @@ def parse_coco(
         ann_id, image_id = raw.get("id"), raw.get("image_id")
         category_id, direction = raw.get("category_id"), raw.get("direction")
         bbox, angle, rbox = raw.get("bbox"), raw.get("angle"), raw.get("rbox")
-        if not _is_int(ann_id):
+        if not is_int(ann_id):
             bad.append("'id' must be an integer")
-        if not _is_int(image_id):
+        if not is_int(image_id):
             bad.append("'image_id' must be an integer")
-        if not _is_int(category_id):
+        if not is_int(category_id):
             bad.append(f"'category_id' must be an integer 1..{len(categories)}")
-        if direction is not None and not _is_int(direction):
+        if direction is not None and not is_int(direction):
             bad.append(f"'direction' must be an integer 0..3 or absent (got {direction!r})")
         if (
             not isinstance(bbox, list | tuple)
             or len(bbox) != 4
-            or not all(_is_number(v) for v in bbox)
+            or not all(is_number(v) for v in bbox)
         ):
             bad.append(f"'bbox' must be [x, y, w, h], four finite numbers (got {bbox!r})")
-        if angle is not None and not _is_number(angle):
+        if angle is not None and not is_number(angle):
             bad.append(f"'angle' must be a finite number of degrees (got {angle!r})")
         if rbox is not None and (
             not isinstance(rbox, list | tuple)
             or len(rbox) != 5
-            or not all(_is_number(v) for v in rbox)
+            or not all(is_number(v) for v in rbox)
             or rbox[2] <= 0
             or rbox[3] <= 0
         ):
@@ -221,7 +221,7 @@ def parse_categories(raw: Any, source: str) -> tuple[tuple[str, ...], list[str]]
     for index, item in enumerate(raw):
         cid = item.get("id") if isinstance(item, dict) else None
         name = item.get("name") if isinstance(item, dict) else None
-        if not _is_int(cid) or not isinstance(name, str) or not name.strip():
+        if not is_int(cid) or not isinstance(name, str) or not name.strip():
             found.append(
                 f"{source}: categories[{index}]: expected {{'id': integer, 'name': non-empty"
                 f" string}} (got {item!r})"
@@ -243,11 +243,3 @@ def parse_categories(raw: Any, source: str) -> tuple[tuple[str, ...], list[str]]
     if repeated:
         found.append(f"{source}: category name(s) {', '.join(map(repr, repeated))} used twice")
     return names, found
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)

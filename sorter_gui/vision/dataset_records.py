@@ -19,7 +19,6 @@ ANNOTATIONS_FILE = "annotations.json"
 CATEGORY_IDS: tuple[int, ...] = tuple(range(1, len(CATEGORIES) + 1))
 #: How far (px) a box may stick out of its image before it counts as outside (rounding slack).
 BOX_SLACK_PX = 0.5
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 #: How far (degrees) an annotation's ``angle`` may differ from its ``rbox`` angle (rounding).
 ANGLE_SLACK_DEG = 0.01
 
