@@ -27,7 +27,7 @@ import numpy as np
 from sorter_gui.domain.angles import grasp_angle_error
 from sorter_gui.domain.arm import ArmLimits, GripperState, Pose
 from sorter_gui.domain.catalogue import PAPER_PARTS
-from sorter_gui.fileio import atomic_write_json
+from sorter_gui.fileio import atomic_write_json, read_text
 from sorter_gui.sim.geometry import CameraMount
 from sorter_gui.sim.looks import LOOK_NAMES, check_renderable
 from sorter_gui.sim.scene import DEFAULT_TABLE_Z_MM, SimPart, SimScene, make_scene, part_from_dict
@@ -469,11 +469,10 @@ class SimWorld:
     def load_state_file(self, path: str | Path) -> None:
         """:meth:`load_state` from a JSON file written by :meth:`persist_to`."""
         p = Path(path)
+        text = read_text(p, "simulated world state", ValueError)
         try:
-            state = json.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ValueError(f"{p}: simulated world state not found") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            state = json.loads(text)
+        except json.JSONDecodeError as exc:
             raise ValueError(f"{p}: cannot read the simulated world state: {exc}") from None
         self.load_state(state, str(p))
 
