@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDialog
@@ -275,10 +277,12 @@ def test_start_is_refused_without_the_arm(qtbot, window, services, cell_config, 
     qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
     qtbot.waitUntil(lambda: services.arm.connected, timeout=5000)
     window.tabs.setCurrentWidget(window.arm_panel)
-    with qtbot.waitSignal(services.arm.connected_changed, timeout=5000):
-        qtbot.mouseClick(window.arm_panel.disconnect_button, Qt.MouseButton.LeftButton)
-    qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
+    qtbot.mouseClick(window.arm_panel.disconnect_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: not services.arm.connected, timeout=5000)
+    with caplog.at_level(logging.ERROR):
+        qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
     assert not services.job.running
+    assert services.job.last_error == "the arm is not connected"
     assert "cannot start: the arm is not connected" in caplog.text
     assert window.log_panel.toPlainText().count("the arm is not connected") == 1
     with qtbot.waitSignal(services.arm.connected_changed, timeout=5000):
