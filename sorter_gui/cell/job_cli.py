@@ -33,7 +33,7 @@ from sorter_gui.config import ConfigError
 from sorter_gui.domain.arm import ArmError, ArmRecovery, PickParams, Pose
 from sorter_gui.domain.states import RESUMABLE_STATES, JobState, PickStatus, RecordedState
 from sorter_gui.hardware.arm import Arm
-from sorter_gui.hardware.backend import SimulatedTable
+from sorter_gui.hardware.backend import KnowsTruth, SimulatedTable
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
 from sorter_gui.hardware.exit_guard import ExitGuard, ExitSignal, signal_name
 from sorter_gui.log import setup_logging
@@ -131,6 +131,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--sim", action="store_true", help="use the simulated camera and arm")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
+    p.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="with --sim: sort the table saved in FILE (python -m sorter_gui.sim table "
+        "--save-scene FILE)",
+    )
     p.add_argument("--no-records", action="store_true", help="do not write the job database")
     p.add_argument(
         "--resume",
@@ -291,6 +299,8 @@ def table_clear(summary: dict, world: SimulatedTable | None = None) -> bool:
     """Did the job end with a clear table? On the simulated cell the world knows the truth, so
     a detector that misses parts fails visibly (``sim_parts_on_table`` in the summary)."""
     clear = summary["state"] == JobState.DONE and summary["parts_left"] == 0
+    if isinstance(world, KnowsTruth):
+        summary["sim_truth"] = world.sim_truth()
     if world is not None:
         on_table = len(world.parts)
         summary["sim_parts_on_table"] = on_table
@@ -318,6 +328,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         config, source = load_config(args.config)
         if args.sim:
             config = force_sim(config)
+        if args.scene is not None:
+            if not args.sim:
+                raise ConfigError("--scene needs --sim (a scene is a simulated table)")
+            config = config.model_copy(
+                update={"sim": config.sim.model_copy(update={"scene": args.scene})}
+            )
         setup_logging(level, log_file)
         parts = build_cell(config)
         records = None if args.no_records else JobRecords(records_file(config))

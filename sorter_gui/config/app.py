@@ -60,6 +60,33 @@ class SimConfig(StrictModel):
     angles: Literal["any", "paper"] = Field(
         "any", description="any: parts at any angle, as on a real table; paper: near 0/45/90/135"
     )
+    table: Literal["apart", "hostile"] = Field(
+        "apart",
+        description="apart: parts 4 mm apart on one mat under one light (today's); hostile: "
+        "touching parts, heaps, strangers, drifting light (each feature's key below overrides)",
+    )
+    scene: Path | None = Field(
+        None, description="a table saved by python -m sorter_gui.sim table --save-scene"
+    )
+    touching: bool | None = Field(None, description="half the parts right next to another")
+    heaps: int | None = Field(None, ge=0, le=50, description="parts lying partly on another")
+    strangers: int | None = Field(
+        None, ge=0, le=50, description="screws, nuts, ties, tape, wire, coins: never to be picked"
+    )
+    background: Literal["mat", "wood", "paper", "foam", "printed", "random"] | None = None
+    light_drift: float | None = Field(
+        None, ge=0, le=0.5, description="brightness and colour swing over a job (fraction)"
+    )
+    flicker: float | None = Field(None, ge=0, le=0.3, description="exposure noise per frame")
+    glints: bool | None = Field(None, description="specular highlights on metal")
+    arm_shadow: bool | None = Field(None, description="the arm's moving shadow")
+    bump_px: float | None = Field(
+        None, ge=0, le=50, description="the camera is bumped by this many pixels mid-job"
+    )
+    bump_at_pick: int | None = Field(None, ge=1, le=10_000, description="after so many picks")
+    fingers: bool | None = Field(
+        None, description="the jaws take room: they push or land on neighbours (arm.jaw_*)"
+    )
 
 
 class JobConfig(StrictModel):

@@ -70,6 +70,9 @@ class ArmConfig(StrictModel):
     table_z_mm: float = Field(-50.0, ge=-150, le=150)
     approach_z_mm: float = Field(-20.0, ge=-150, le=150)
     gripper_dwell_s: float = Field(0.3, ge=0, le=5)
+    jaw_width_mm: float = Field(7.0, gt=0, le=50, description="each jaw, along the part")
+    jaw_thickness_mm: float = Field(2.5, gt=0, le=20, description="each jaw, across the part")
+    jaw_opening_mm: float = Field(11.0, gt=0, le=60, description="between the open jaws")
     time_scale: float = Field(
         1.0, gt=0, le=100, description="sim only: 0.01 runs motions 100x faster"
     )

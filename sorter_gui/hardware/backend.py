@@ -49,6 +49,16 @@ class SimulatedTable(Protocol):
 
 
 @runtime_checkable
+class KnowsTruth(Protocol):
+    """A simulated table that can say what truly lies where (an optional capability of a
+    :class:`SimulatedTable`): catalogue parts, sorted / in a wrong bin, strangers binned, each
+    bin's contents and every thing left with the reason (``sorter-job --json``'s
+    ``sim_truth``)."""
+
+    def sim_truth(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
 class DrawsToolMarker(Protocol):
     """A camera that draws the table's tool marker, this many pixels across."""
 

@@ -1,6 +1,8 @@
 """Render the simulated table or a synthetic sample to an image file, to look at.
 
 python -m sorter_gui.sim table --seed 3 --parts 12 --out table.png [--marker] [--tool X Y]
+python -m sorter_gui.sim table --table hostile --seed 3 --parts 24 --save-scene t.json [--out t.png]
+python -m sorter_gui.sim table --scene t.json --out t.png
 python -m sorter_gui.sim synth --seed 3 --out sample.png [--labels]
 
 Both take --angles any|paper (parts at any angle, the default, or near the four classes).
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -20,8 +23,10 @@ from sorter_gui.domain.arm import Pose
 from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.fileio import atomic_write_bytes
 from sorter_gui.sim.camera import SimCamera
+from sorter_gui.sim.hostile import HOSTILE_DEFAULTS, make_hostile_scene
+from sorter_gui.sim.scene_file import read_scene_file, write_scene_file
 from sorter_gui.sim.synth import PartAnnotation, synth_sample
-from sorter_gui.sim.world import SimWorld, make_scene
+from sorter_gui.sim.world import SimScene, SimWorld, make_scene
 from sorter_gui.vision.detection import combined_label
 
 
@@ -49,6 +54,16 @@ def write_image(path: Path, image: np.ndarray) -> None:
     atomic_write_bytes(path, data.tobytes())
 
 
+def table_scene(args: argparse.Namespace) -> SimScene:
+    if args.scene is not None:
+        return read_scene_file(args.scene)
+    if args.table == "apart":
+        return make_scene(args.seed, args.parts, angles=args.angles, names=args.names)
+    given = {"strangers": args.strangers, "heaps": args.heaps, "bump_px": args.bump_px}
+    settings = replace(HOSTILE_DEFAULTS, **{k: v for k, v in given.items() if v is not None})
+    return make_hostile_scene(args.seed, args.parts, settings, angles=args.angles, names=args.names)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sorter_gui.sim", description=__doc__)
     sub = parser.add_subparsers(dest="what", required=True)
@@ -56,6 +71,23 @@ def main(argv: list[str] | None = None) -> int:
     table.add_argument("--parts", type=int, default=12)
     table.add_argument("--marker", action="store_true", help="show the calibration marker")
     table.add_argument("--tool", type=float, nargs=2, metavar=("X", "Y"), help="tool over x, y")
+    table.add_argument(
+        "--table",
+        choices=("apart", "hostile"),
+        default="apart",
+        help="apart: parts 4 mm apart (default); hostile: touching, heaps, strangers, light",
+    )
+    table.add_argument("--strangers", type=int, default=None, help="hostile: how many strangers")
+    table.add_argument("--heaps", type=int, default=None, help="hostile: parts lying on another")
+    table.add_argument("--bump-px", type=float, default=None, help="hostile: bump the camera")
+    table.add_argument(
+        "--save-scene",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the table as a JSON scene file (sorter-job --sim --scene FILE)",
+    )
+    table.add_argument("--scene", type=Path, default=None, metavar="FILE", help="draw this scene")
     synth = sub.add_parser("synth", help="one synthetic training sample")
     synth.add_argument("--labels", action="store_true", help="draw the label boxes")
     for p in (table, synth):
@@ -70,11 +102,18 @@ def main(argv: list[str] | None = None) -> int:
             metavar="PART",
             help="the parts to draw (any of sim.looks.renderable_parts(); default the paper's)",
         )
-        p.add_argument("--out", type=Path, required=True)
+        p.add_argument("--out", type=Path, required=p is synth)
     args = parser.parse_args(argv)
+    if args.what == "table" and args.out is None and args.save_scene is None:
+        parser.error("table: give --out, --save-scene or both")
     try:
         if args.what == "table":
-            scene = make_scene(args.seed, args.parts, angles=args.angles, names=args.names)
+            scene = table_scene(args)
+            if args.save_scene is not None:
+                write_scene_file(args.save_scene, scene)
+                print(f"wrote {args.save_scene}")
+            if args.out is None:
+                return 0
             world = SimWorld(scene)
             if args.tool:
                 world.set_tool_pose(Pose(args.tool[0], args.tool[1], -40.0, 0.0))

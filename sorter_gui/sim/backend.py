@@ -14,29 +14,47 @@ from sorter_gui.hardware.backend import (
 )
 from sorter_gui.sim.arm import SimArm
 from sorter_gui.sim.camera import SimCamera
+from sorter_gui.sim.hostile import make_hostile_scene, settings_from_config
+from sorter_gui.sim.jaws import Jaws
 from sorter_gui.sim.looks import check_renderable
+from sorter_gui.sim.scene_file import SceneFileError, read_scene_file
 from sorter_gui.sim.world import DEFAULT_BINS, SimWorld, make_scene
 
 
 def make_table(config: AppConfig, layout: TableLayout) -> SimWorld:
     """The simulated table of the cell's parts and bins (a :class:`ConfigError` naming the
-    parts it cannot draw, or a bad ``sim.parts``)."""
+    parts it cannot draw, a bad ``sim.parts`` or a bad ``sim.scene`` file). ``[sim] table``
+    chooses today's table (``apart``) or the hostile one, whose features each have their key."""
     try:
         names = check_renderable(layout.part_names, layout.where)
     except CatalogueError as exc:
         raise ConfigError(str(exc)) from None
+    sim = config.sim
+    settings = settings_from_config(sim)
+    limits = config.arm.limits.build()
     try:
-        scene = make_scene(
-            seed=config.sim.seed, parts=config.sim.parts, angles=config.sim.angles, names=names
-        )
+        if sim.scene is not None:
+            scene = read_scene_file(sim.scene)
+        elif settings.plain:
+            scene = make_scene(seed=sim.seed, parts=sim.parts, angles=sim.angles, names=names)
+        else:
+            scene = make_hostile_scene(
+                sim.seed, sim.parts, settings, angles=sim.angles, names=names, limits=limits
+            )
+    except SceneFileError as exc:
+        raise ConfigError(f"sim.scene: {exc}") from None
     except ValueError as exc:
-        raise ConfigError(f"sim.parts = {config.sim.parts}: {exc}") from None
+        raise ConfigError(f"sim.parts = {sim.parts}: {exc}") from None
+    arm = config.arm
+    fingers = Jaws(arm.jaw_width_mm, arm.jaw_thickness_mm, arm.jaw_opening_mm)
     return SimWorld(
         scene,
         bins=dict(layout.bins),
-        limits=config.arm.limits.build(),
+        limits=limits,
         part_names=names,
         part_bins=dict(layout.part_bins),
+        jaws=fingers if settings.fingers else None,
+        settings=settings,
     )
 
 

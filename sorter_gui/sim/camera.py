@@ -113,7 +113,8 @@ class SimCamera(Camera):
     # --- simulation extras ----------------------------------------------------------
     def renderer(self) -> WorldRenderer:
         with self._render_lock:
-            if self._renderer is None:
+            look = self.world.look
+            if self._renderer is None or self._renderer.look is not look:
                 self._renderer = WorldRenderer(
                     self.geometry,
                     background=self._background,
@@ -121,6 +122,7 @@ class SimCamera(Camera):
                     noise_sigma=self._noise_sigma,
                     bins=self.world.bins,
                     bin_radius_mm=self.world.bin_radius_mm,
+                    look=look,
                 )
             return self._renderer
 

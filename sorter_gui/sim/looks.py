@@ -18,7 +18,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from sorter_gui.domain.catalogue import CatalogueError, check_part_names, describe
-from sorter_gui.sim import component_looks, paper_looks
+from sorter_gui.sim import component_looks, paper_looks, stranger_looks
 from sorter_gui.sim.canvas import Canvas, Colour, PartLook
 from sorter_gui.sim.paper_looks import (
     DRCODE,
@@ -118,6 +118,8 @@ def draw_canonical(
     cv = Canvas(look, ppm)
     if kind in paper_looks.DRAW:
         paper_looks.DRAW[kind](cv, look)
+    elif kind in stranger_looks.DRAW:
+        stranger_looks.DRAW[kind](cv, look)
     else:
         component_looks.COMPONENTS[kind][2](cv, look)
     return cv.result()

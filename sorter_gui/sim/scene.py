@@ -26,6 +26,7 @@ from sorter_gui.sim.looks import (
     random_look,
     size_range_mm,
 )
+from sorter_gui.sim.stranger_looks import STRANGER_KINDS, stranger_look
 
 DEFAULT_TABLE_Z_MM = -50.0
 
@@ -35,7 +36,9 @@ class SimPart:
     """A part on the table. ``category`` is its look's index in ``sim.looks.LOOK_NAMES`` (the
     renderer's parts; the paper's three are 0..2); ``angle_deg`` is its long axis in the table
     frame (CCW from +x seen from above, in [0, 180)); ``length_mm`` includes the leads;
-    ``style_seed`` fixes its look."""
+    ``style_seed`` fixes its look. ``kind`` names a stranger's look that is no part the
+    renderer's catalogue knows (a screw, a nut: ``sim.stranger_looks.STRANGER_KINDS``; its
+    ``category`` is then -1); empty for a part of ``LOOK_NAMES``."""
 
     id: str
     category: int
@@ -46,6 +49,7 @@ class SimPart:
     width_mm: float
     height_mm: float
     style_seed: int = 0
+    kind: str = ""
 
     @property
     def center(self) -> tuple[float, float]:
@@ -58,13 +62,14 @@ class SimPart:
 
     @property
     def category_name(self) -> str:
-        return LOOK_NAMES[self.category]
+        return self.kind or LOOK_NAMES[self.category]
 
     @cached_property
     def look(self) -> PartLook:
-        return random_look(
-            self.category, np.random.default_rng(self.style_seed), self.length_mm, self.width_mm
-        )
+        rng = np.random.default_rng(self.style_seed)
+        if self.kind:
+            return stranger_look(self.kind, rng, self.length_mm, self.width_mm)
+        return random_look(self.category, rng, self.length_mm, self.width_mm)
 
     def moved(self, x_mm: float, y_mm: float, angle_deg: float | None = None) -> SimPart:
         angle = self.angle_deg if angle_deg is None else angle_deg % 180.0
@@ -72,12 +77,16 @@ class SimPart:
 
 
 _PART_FIELDS = {f.name for f in fields(SimPart)}
+_OPTIONAL_FIELDS = {"kind"}  # absent from files written before strangers existed
 
 
 def part_from_dict(data: Any) -> SimPart:
     """A part back from ``dataclasses.asdict``; ``ValueError`` when keys or values are wrong."""
-    if not isinstance(data, dict) or set(data) != set(_PART_FIELDS):
+    if not isinstance(data, dict) or not (
+        _PART_FIELDS - _OPTIONAL_FIELDS <= set(data) <= _PART_FIELDS
+    ):
         raise ValueError(f"a part must have exactly the keys {sorted(_PART_FIELDS)}")
+    kind = str(data.get("kind", ""))
     part = SimPart(
         id=str(data["id"]),
         category=int(data["category"]),
@@ -88,20 +97,31 @@ def part_from_dict(data: Any) -> SimPart:
         width_mm=float(data["width_mm"]),
         height_mm=float(data["height_mm"]),
         style_seed=int(data["style_seed"]),
+        kind=kind,
     )
     numbers = (part.x_mm, part.y_mm, part.angle_deg, part.length_mm, part.width_mm, part.height_mm)
-    if part.category not in range(len(LOOK_NAMES)) or not all(map(math.isfinite, numbers)):
+    known = (
+        part.category == -1 and kind in STRANGER_KINDS
+        if kind
+        else part.category in range(len(LOOK_NAMES))
+    )
+    if not known or not all(map(math.isfinite, numbers)):
         raise ValueError(f"part {part.id}: category or coordinates out of range")
     return part
 
 
 @dataclass(frozen=True)
 class SimScene:
-    """A seeded table: the parts it starts with, drawn from the catalogue ``names``."""
+    """A seeded table: the parts it starts with, drawn from the catalogue ``names``. ``on``:
+    (upper id, lower id) for each part lying partly on another (a heap; the lower one cannot be
+    lifted while the upper one is there); ``look``: the hostile table's surface, light and
+    camera faults (a :class:`sorter_gui.sim.hostile.TableLook`; None: today's plain table)."""
 
     seed: int
     parts: tuple[SimPart, ...]
     names: tuple[str, ...] = PAPER_PARTS
+    on: tuple[tuple[str, str], ...] = ()
+    look: Any = None
 
 
 def _rect_corners(part: SimPart, grow: float) -> np.ndarray:

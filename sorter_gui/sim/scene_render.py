@@ -14,6 +14,7 @@ import numpy as np
 
 from sorter_gui.domain.arm import GripperState, Pose
 from sorter_gui.sim.geometry import CameraGeometry
+from sorter_gui.sim.hostile_light import FrameEffects, make_table_background
 from sorter_gui.sim.render import (
     Lighting,
     NoiseBank,
@@ -21,7 +22,6 @@ from sorter_gui.sim.render import (
     Sprite,
     apply_lighting,
     composite,
-    make_background,
     make_sprite,
     part_affine,
 )
@@ -49,12 +49,20 @@ class WorldRenderer:
         shadows: bool = True,
         bins: dict[str, tuple[float, float, float]] | None = None,
         bin_radius_mm: float = 25.0,
+        look: object = None,
     ) -> None:
+        """``look``: the hostile table's :class:`~sorter_gui.sim.hostile.TableLook` (its surface
+        replaces ``background``; its light, glints and bump change every frame)."""
         self.geometry = geometry
+        self.look = look
+        if look is not None:
+            background = look.background  # type: ignore[attr-defined]
+        plain = look is None or look.plain  # type: ignore[attr-defined]
+        self.effects = None if plain else FrameEffects(look, geometry, seed)
         w, h = geometry.width, geometry.height
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xCA3]))
         self.lighting = lighting or Lighting()
-        bg = make_background(background, w, h, rng, px_per_mm=geometry.scale_px_per_mm)
+        bg = make_table_background(background, w, h, rng, px_per_mm=geometry.scale_px_per_mm)
         if bins:
             self._draw_bins(bg, bins, bin_radius_mm)
         self.background = apply_lighting(bg, self.lighting)
@@ -105,6 +113,8 @@ class WorldRenderer:
         w, h = self.geometry.width, self.geometry.height
         out: list[PartAnnotation] = []
         for part in parts:
+            if part.kind:
+                continue  # a stranger: drawn, never labelled
             sprite = self.sprite(part)
             if self.geometry.mount.has_distortion:
                 pts = self.geometry.distort(sprite.outline_points())
@@ -136,6 +146,8 @@ class WorldRenderer:
     def render(self, snap: WorldSnapshot, frame_index: int = 0) -> np.ndarray:
         image = self.table_layer(snap.parts).copy()
         self._draw_tool(image, snap)
+        if self.effects is not None:
+            image = self.effects.apply(image, snap, frame_index)
         image = self.geometry.apply_distortion(image)
         return self.noise.apply(image, frame_index)
 

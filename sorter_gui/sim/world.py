@@ -13,24 +13,26 @@ tables it starts from are made by :mod:`sorter_gui.sim.scene`.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import threading
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sorter_gui.domain.angles import grasp_angle_error
 from sorter_gui.domain.arm import ArmLimits, GripperState, Pose
 from sorter_gui.domain.catalogue import PAPER_PARTS
-from sorter_gui.fileio import atomic_write_json, read_text
+from sorter_gui.fileio import atomic_write_json
+from sorter_gui.sim import truth, world_grasp, world_state
 from sorter_gui.sim.geometry import CameraMount
+from sorter_gui.sim.hostile import HostileSettings, TableLook, make_hostile_scene
+from sorter_gui.sim.jaws import Jaws
 from sorter_gui.sim.looks import LOOK_NAMES, check_renderable
-from sorter_gui.sim.scene import DEFAULT_TABLE_Z_MM, SimPart, SimScene, make_scene, part_from_dict
+from sorter_gui.sim.scene import DEFAULT_TABLE_Z_MM, SimPart, SimScene, make_scene
+from sorter_gui.sim.world_grasp import GraspResult
 
 log = logging.getLogger(__name__)
 
@@ -46,15 +48,6 @@ PARKED_TOOL = Pose(200.0, -150.0, 30.0, 0.0)  # beside the camera's view (the si
 
 
 @dataclass(frozen=True)
-class GraspResult:
-    """What closing the jaws did: the part now held, or why nothing was picked."""
-
-    part: SimPart | None
-    reason: str
-    nudged: SimPart | None = None
-
-
-@dataclass(frozen=True)
 class WorldSnapshot:
     """A consistent copy of the world for rendering."""
 
@@ -66,6 +59,8 @@ class WorldSnapshot:
     tool_marker_visible: bool
     bins: Mapping[str, tuple[float, float, float]]
     bin_radius_mm: float
+    clock: int = 0  # grasps tried so far (the hostile light drifts over them)
+    shift_px: tuple[float, float] = (0.0, 0.0)  # the bumped camera's image shift
 
 
 @dataclass
@@ -74,6 +69,11 @@ class _Stats:
     misses: int = 0
     table_drops: int = 0
     events: list[str] = field(default_factory=list)
+    tries: dict[str, int] = field(default_factory=dict)  # grasps aimed at each part
+    first_ok: int = 0  # parts picked at the first grasp aimed at them
+    on_covered: int = 0  # grasps at a part another lay on
+    disturbed: list[tuple[str, str]] = field(default_factory=list)  # (part id, what happened)
+    stranger_picks: int = 0  # strangers the jaws lifted (never a good thing)
 
 
 class SimWorld:
@@ -92,8 +92,11 @@ class SimWorld:
         limits: ArmLimits | None = None,
         part_names: Sequence[str] | None = None,
         part_bins: Mapping[str, str] | None = None,
+        jaws: Jaws | None = None,
+        settings: HostileSettings | None = None,
     ) -> None:
-        """``bins``: {bin name: drop point} (default: one per paper part); ``part_names``: the
+        """``jaws``: the gripper's jaws take room on the table (None: they take none);
+        ``bins``: {bin name: drop point} (default: one per paper part); ``part_names``: the
         catalogue :meth:`reset` draws tables from (default: the scene's, else the paper's);
         ``part_bins``: {part name: bin name} where a bin is not named after its part."""
         self.mount = mount or CameraMount()
@@ -118,6 +121,9 @@ class SimWorld:
         self._version = 0
         self._stats = _Stats()
         self._persist_path: Path | None = None
+        self._on: dict[str, str] = {}  # upper part id -> the part it lies on
+        self.jaws = jaws
+        self.settings = settings  # what a reset draws (None or plain: today's table)
         self.scene = scene
         if scene is not None:
             self.load_scene(scene)
@@ -164,6 +170,7 @@ class SimWorld:
         with self._lock:
             self.scene = scene
             self._parts = {p.id: p for p in scene.parts}
+            self._on = {u: lo for u, lo in scene.on if u in self._parts and lo in self._parts}
             self._bin_contents = {name: [] for name in self._bins}
             self._held = None
             self._stats = _Stats()
@@ -171,9 +178,15 @@ class SimWorld:
             self._persist()
 
     def reset(self, seed: int, parts: int, **scene_options: object) -> SimScene:
-        """A new seeded table of ``parts`` parts of the world's catalogue."""
+        """A new seeded table of ``parts`` parts of the world's catalogue (a hostile one when
+        the table it replaces was: :func:`sorter_gui.sim.hostile.make_hostile_scene`)."""
         scene_options.setdefault("names", self.part_names)
-        scene = make_scene(seed, parts, mount=self.mount, **scene_options)  # type: ignore[arg-type]
+        if self.settings is not None and not self.settings.plain:
+            scene = make_hostile_scene(
+                seed, parts, self.settings, mount=self.mount, **scene_options
+            )  # type: ignore[arg-type]
+        else:
+            scene = make_scene(seed, parts, mount=self.mount, **scene_options)  # type: ignore[arg-type]
         self.load_scene(scene)
         return scene
 
@@ -197,6 +210,57 @@ class SimWorld:
 
     def _bump(self) -> None:
         self._version += 1
+
+    # --- the hostile table ------------------------------------------------------------
+    @property
+    def look(self) -> TableLook | None:
+        """The table's surface, light and camera faults (None: today's plain table)."""
+        return None if self.scene is None else self.scene.look
+
+    def is_stranger(self, part: SimPart) -> bool:
+        """Not a part of the world's catalogue: it must never be picked."""
+        return part.category_name not in self.part_names
+
+    def covered_by(self, part_id: str) -> str | None:
+        """The id of a part lying on ``part_id``, or None."""
+        with self._lock:
+            return next((u for u, lo in self._on.items() if lo == part_id), None)
+
+    def lies_on(self) -> dict[str, str]:
+        """{upper part id: the part it lies on} for the heaps on the table now."""
+        with self._lock:
+            return dict(self._on)
+
+    def _levels(self) -> dict[str, int]:
+        levels: dict[str, int] = {}
+        for pid in self._parts:
+            n, seen = 0, pid
+            while seen in self._on and n < len(self._on):
+                seen, n = self._on[seen], n + 1
+            levels[pid] = n
+        return levels
+
+    def camera_shift_px(self) -> tuple[float, float]:
+        """How far the bumped camera's image has moved (pixels; (0, 0) before the bump)."""
+        with self._lock:
+            return self._shift()
+
+    def _shift(self) -> tuple[float, float]:
+        look = self.look
+        if look is None or not look.bump_at_pick or self._stats.grasps < look.bump_at_pick:
+            return (0.0, 0.0)
+        return look.bump_px
+
+    @property
+    def disturbed(self) -> tuple[tuple[str, str], ...]:
+        """Every part the jaws disturbed: (part id, what happened), oldest first."""
+        with self._lock:
+            return tuple(self._stats.disturbed)
+
+    def sim_truth(self) -> dict[str, Any]:
+        """What lies where, as the simulation knows it (:func:`sorter_gui.sim.truth.sim_truth`)."""
+        with self._lock:
+            return truth.sim_truth(self)
 
     # --- read access ------------------------------------------------------------------
     @property
@@ -276,15 +340,18 @@ class SimWorld:
 
     def snapshot(self) -> WorldSnapshot:
         with self._lock:
+            levels = self._levels()
             return WorldSnapshot(
                 self._version,
-                tuple(self._parts.values()),
+                tuple(sorted(self._parts.values(), key=lambda p: levels[p.id])),
                 self._tool,
                 self._gripper,
                 self._held_at_tool(),
                 self._marker,
                 dict(self._bins),
                 self.bin_radius_mm,
+                self._stats.grasps + self._stats.misses,
+                self._shift(),
             )
 
     def _held_at_tool(self) -> SimPart | None:
@@ -303,66 +370,11 @@ class SimWorld:
     def close_gripper(
         self, position_tolerance_mm: float, angle_tolerance_deg: float, z_tolerance_mm: float = 2.0
     ) -> GraspResult:
-        """The jaws close at the tool pose: pick the part under them if it is held right."""
-        with self._lock:
-            self._gripper = GripperState.CLOSED
-            self._bump()
-            if self._held is not None:
-                return GraspResult(self._held, "already holding a part")
-            tool = self._tool
-            if not self._parts:
-                return self._miss("no part on the table")
-            nearest = min(
-                self._parts.values(), key=lambda p: math.hypot(p.x_mm - tool.x, p.y_mm - tool.y)
-            )
-            dist = math.hypot(nearest.x_mm - tool.x, nearest.y_mm - tool.y)
-            reach = nearest.length_mm / 2 + 4.0  # the open jaws can touch it
-            top = self.table_z_mm + nearest.height_mm + z_tolerance_mm
-            if tool.z > top:
-                return self._miss(
-                    f"jaws closed at z {tool.z:.1f} mm, above the parts (max {top:.1f})"
-                )
-            if dist > reach:
-                return self._miss(f"nothing under the jaws (nearest part {dist:.1f} mm away)")
-            err = grasp_angle_error(tool.r, nearest.angle_deg, self.gripper_offset_deg)
-            if dist <= position_tolerance_mm and err <= angle_tolerance_deg:
-                del self._parts[nearest.id]
-                self._held = nearest
-                self._held_r = tool.r
-                self._stats.grasps += 1
-                self._stats.events.append(f"picked {nearest.id} ({nearest.category_name})")
-                log.debug("picked %s at %.1f mm / %.1f deg off", nearest.id, dist, err)
-                self._bump()
-                self._persist()
-                return GraspResult(nearest, "picked")
-            why = (
-                f"{nearest.id} missed: {dist:.1f} mm from its centre (tolerance "
-                f"{position_tolerance_mm:g}), gripper {err:.1f} deg off its axis (tolerance "
-                f"{angle_tolerance_deg:g})"
-            )
-            nudged = self._nudge(nearest)
-            return self._miss(why, nudged)
-
-    def _miss(self, why: str, nudged: SimPart | None = None) -> GraspResult:
-        self._stats.misses += 1
-        self._stats.events.append(why)
-        log.debug("grasp miss: %s", why)
-        return GraspResult(None, why, nudged)
-
-    def _nudge(self, part: SimPart) -> SimPart:
-        """Closing jaws push a part they did not grip: a small shift and turn."""
-        step = self._rng.uniform(0.5, 2.0)
-        direction = self._rng.uniform(0, 2 * math.pi)
-        turn = self._rng.uniform(-8.0, 8.0)
-        moved = part.moved(
-            part.x_mm + step * math.cos(direction),
-            part.y_mm + step * math.sin(direction),
-            part.angle_deg + turn,
+        """The jaws close at the tool pose: pick the part under them if it is held right
+        (:func:`sorter_gui.sim.world_grasp.close_gripper`: heaps, jaws, strangers)."""
+        return world_grasp.close_gripper(
+            self, position_tolerance_mm, angle_tolerance_deg, z_tolerance_mm
         )
-        self._parts[part.id] = moved
-        self._bump()
-        self._persist()
-        return moved
 
     def open_gripper(self) -> tuple[SimPart, str] | None:
         """The jaws open: a held part falls into the bin under the tool, or onto the table.
@@ -417,65 +429,16 @@ class SimWorld:
 
     def to_state(self) -> dict[str, Any]:
         """The table as plain JSON data (parts on the table, in the bins, in the jaws)."""
-        with self._lock:
-            return {
-                "format": STATE_FORMAT,
-                "version": STATE_VERSION,
-                "seed": None if self.scene is None else self.scene.seed,
-                "table": [asdict(p) for p in self._parts.values()],
-                "held": None if self._held is None else asdict(self._held),
-                "bins": {n: [asdict(p) for p in items] for n, items in self._bin_contents.items()},
-                "tool": [self._tool.x, self._tool.y, self._tool.z, self._tool.r],
-                "grasps": self._stats.grasps,
-                "misses": self._stats.misses,
-            }
+        return world_state.to_state(self)
 
     def load_state(self, state: Any, source: str = "simulated world state") -> None:
-        """Put the table back as :meth:`to_state` left it. A part that was in the jaws falls back
-        where it was picked up (the process that held it is gone) and the tool starts parked,
-        out of the camera's view. Raises ``ValueError`` naming ``source`` and what was
-        expected."""
-        expected = f"expected a {STATE_FORMAT} version {STATE_VERSION} object"
-        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            raise ValueError(f"{source}: not a simulated world state; {expected}")
-        if state.get("version") != STATE_VERSION:
-            raise ValueError(f"{source}: state version {state.get('version')!r}; {expected}")
-        try:
-            table = [part_from_dict(d) for d in state["table"]]
-            if state.get("held") is not None:
-                table.append(part_from_dict(state["held"]))
-            bins = {str(n): [part_from_dict(d) for d in v] for n, v in state["bins"].items()}
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{source}: malformed ({exc}); {expected}") from None
-        if set(bins) != set(self._bins):
-            raise ValueError(f"{source}: bins {sorted(bins)}; expected {sorted(self._bins)}")
-        ids = [p.id for p in table] + [p.id for items in bins.values() for p in items]
-        if len(ids) != len(set(ids)):
-            raise ValueError(f"{source}: a part is in two places; {expected}")
-        with self._lock:
-            self._parts = {p.id: p for p in table}
-            self._bin_contents = bins
-            self._held = None
-            self._gripper = GripperState.OFF
-            # the simulated arm of the new process starts parked at its home pose, out of the
-            # camera's view (the saved pose is kept in the file, for the record)
-            self._tool = PARKED_TOOL
-            self._stats = _Stats(
-                grasps=int(state.get("grasps", 0)), misses=int(state.get("misses", 0))
-            )
-            self._bump()
-            self._persist()
+        """Put the table back as :meth:`to_state` left it (:func:`world_state.load_state`)."""
+        world_state.load_state(self, state, source)
 
     def load_state_file(self, path: str | Path) -> None:
         """:meth:`load_state` from a JSON file written by :meth:`persist_to`."""
-        p = Path(path)
-        text = read_text(p, "simulated world state", ValueError)
-        try:
-            state = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{p}: cannot read the simulated world state: {exc}") from None
-        self.load_state(state, str(p))
+        world_state.load_state_file(self, path)
 
 
-STATE_FORMAT = "sorter_gui.simworld"
-STATE_VERSION = 1
+STATE_FORMAT = world_state.STATE_FORMAT
+STATE_VERSION = world_state.STATE_VERSION
