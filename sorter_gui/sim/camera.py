@@ -134,10 +134,12 @@ class SimCamera(Camera):
             return renderer.render(snap, frame_index)
 
     def annotations(self) -> list[PartAnnotation]:
-        """Ground-truth labels of the parts on the table, in this camera's pixels."""
+        """Ground-truth labels of the catalogue's parts on the table (never a stranger), in this
+        camera's pixels."""
         renderer = self.renderer()
         with self._render_lock:
-            return renderer.annotations(self.world.parts)
+            parts = tuple(p for p in self.world.parts if not self.world.is_stranger(p))
+            return renderer.annotations(parts)
 
     def tool_marker_radius_px(self) -> float:
         """How large the table's tool marker (calibration) shows in this camera's frames."""

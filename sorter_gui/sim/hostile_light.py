@@ -79,7 +79,7 @@ class FrameEffects:
         look = self.look
         phase = 2 * math.pi * clock / max(look.drift_picks, 1e-6)
         level = 1.0 + look.light_drift * math.sin(phase)
-        warm = look.colour_drift * math.sin(0.7 * phase + 1.0)
+        warm = look.colour_drift * math.sin(0.7 * phase)
         if look.flicker > 0:
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, int(frame_index), 7]))
             level *= 1.0 + look.flicker * float(np.clip(rng.standard_normal(), -3, 3))

@@ -3,9 +3,10 @@
 The jaws (:class:`Jaws`, sizes from ``[arm]``: ``jaw_width_mm`` along the part, ``jaw_thickness_mm``
 across it, ``jaw_opening_mm`` between them when open) stand either side of the tool point across
 the gripper's axis (``r`` + 90 degrees, the way they close). :func:`check_jaws` lays their two
-footprints on the table at the grasp: a neighbour or a stranger under a jaw is pushed aside when
+footprints on the table at the grasp: a neighbour or a stranger between the open jaws and
+the part blocks the grasp (the closing jaws catch it first); one under a jaw is pushed aside when
 the jaw catches its edge (moved outwards just clear of it) and blocks the grasp when the jaw
-comes down on its middle; the part under the grasp's own support (the part it lies on) is below
+comes down on its middle (a flat thing, tape, is pressed down and stays); the part under the grasp's own support (the part it lies on) is below
 the jaws and is not touched. :func:`grasp_target` is the part the closing jaws go for: the
 topmost one under the tool point, else the nearest.
 """
@@ -39,6 +40,21 @@ class Jaws:
         for sgn in (-1.0, 1.0):
             c = np.array([x, y]) + sgn * (self.opening_mm / 2 + self.thickness_mm / 2) * e2
             hw, ht = self.width_mm / 2, self.thickness_mm / 2
+            out.append(np.array([c + a * hw * e1 + b * ht * e2 for a, b in _SIGNS]))
+        return out
+
+    def sweeps(self, x: float, y: float, r_deg: float, inner_mm: float) -> list[np.ndarray]:
+        """What the two closing jaws sweep between their open place and ``inner_mm`` from the
+        axis (the grasped part's side): anything there is caught before the part."""
+        e1 = np.array([math.cos(math.radians(r_deg)), math.sin(math.radians(r_deg))])
+        e2 = np.array([-e1[1], e1[0]])
+        out = []
+        lo, hi = inner_mm, self.opening_mm / 2
+        if hi <= lo:
+            return out
+        for sgn in (-1.0, 1.0):
+            c = np.array([x, y]) + sgn * (lo + hi) / 2 * e2
+            hw, ht = self.width_mm / 2, (hi - lo) / 2
             out.append(np.array([c + a * hw * e1 + b * ht * e2 for a, b in _SIGNS]))
         return out
 
@@ -79,6 +95,9 @@ def _dist(part: SimPart, tool: Pose) -> float:
     return math.hypot(part.x_mm - tool.x, part.y_mm - tool.y)
 
 
+FLAT_MM = 0.3  # a jaw presses a thing this flat (tape) to the table and goes on
+
+
 @dataclass(frozen=True)
 class JawCheck:
     """What the open jaws found: the parts they push aside (moved copies) and the one they
@@ -104,14 +123,17 @@ def check_jaws(
     e1 = np.array([math.cos(math.radians(axis)), math.sin(math.radians(axis))])
     e2 = np.array([-e1[1], e1[0]])
     skip = set(below) | {target.id}
+    gaps = jaws.sweeps(tool.x, tool.y, axis, target.width_mm / 2 + 0.2)
     pushed: list[SimPart] = []
     for other in others:
-        if other.id in skip:
+        if other.id in skip or other.height_mm < FLAT_MM:
             continue
         reach = math.hypot(other.length_mm, other.width_mm) / 2 + jaws.opening_mm + jaws.width_mm
         if _dist(other, tool) > reach:
             continue
         corners = _rect_corners(other, 0.0)
+        if any(polygons_overlap(corners, gap) for gap in gaps):
+            return JawCheck(tuple(pushed), other)  # between the jaws: they close on it first
         for sgn, foot in zip((-1.0, 1.0), feet, strict=True):
             if not polygons_overlap(corners, foot):
                 continue

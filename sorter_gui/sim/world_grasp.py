@@ -66,6 +66,12 @@ def close_gripper(
             return _miss(world, f"{nearest.id} is covered by {upper}: it cannot be lifted")
         err = grasp_angle_error(tool.r, nearest.angle_deg, world.gripper_offset_deg)
         pushed: tuple[SimPart, ...] = ()
+        if world.jaws is not None and nearest.width_mm > world.jaws.opening_mm:
+            return _miss(
+                world,
+                f"{nearest.id} missed: {nearest.width_mm:.1f} mm across, wider than the open "
+                f"jaws ({world.jaws.opening_mm:g} mm)",
+            )
         if world.jaws is not None:
             below = {lo for u, lo in world._on.items() if u == nearest.id}
             found = check_jaws(
