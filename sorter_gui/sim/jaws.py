@@ -1,14 +1,14 @@
-"""The gripper's two jaws on the table: what they land on when they come down open.
+"""The gripper's two jaws on the table: what they meet when they come down open and close.
 
-The jaws (:class:`Jaws`, sizes from ``[arm]``: ``jaw_width_mm`` along the part, ``jaw_thickness_mm``
-across it, ``jaw_opening_mm`` between them when open) stand either side of the tool point across
-the gripper's axis (``r`` + 90 degrees, the way they close). :func:`check_jaws` lays their two
-footprints on the table at the grasp: a neighbour or a stranger between the open jaws and
-the part blocks the grasp (the closing jaws catch it first); one under a jaw is pushed aside when
-the jaw catches its edge (moved outwards just clear of it) and blocks the grasp when the jaw
-comes down on its middle (a flat thing, tape, is pressed down and stays); the part under the grasp's own support (the part it lies on) is below
-the jaws and is not touched. :func:`grasp_target` is the part the closing jaws go for: the
-topmost one under the tool point, else the nearest.
+The jaws (:class:`Jaws`, sizes from ``[arm]``: ``jaw_width_mm`` along the part,
+``jaw_thickness_mm`` across it, ``jaw_opening_mm`` between them when open) stand either side of
+the tool point across the gripper's axis (``r`` + 90 degrees, the way they close).
+:func:`check_jaws` lays them on the table at the grasp: a neighbour or a stranger between the
+open jaws and the part blocks the grasp (the closing jaws catch it first); one under a jaw is
+pushed aside when the jaw catches its edge (moved outwards just clear of it) and blocks the
+grasp when the jaw comes down on its middle. A flat thing (tape) is pressed down and stays; the
+part the grasped one lies on is below the jaws and is not touched. :func:`grasp_target` is the
+part the closing jaws go for: the topmost one under the tool point, else the nearest.
 """
 
 from __future__ import annotations
