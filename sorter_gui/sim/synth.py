@@ -12,6 +12,12 @@ part's box instead. Overlaps are capped (``max_overlap``) so every part stays mo
 paper's three by default), ``categories`` which of them to draw (all by default);
 ``distractors`` are other renderable parts drawn as unlabelled clutter among them
 (``distractor_count`` per image).
+
+``table="hostile"`` draws from the hostile table's generator (:mod:`sorter_gui.sim.hostile`):
+strangers (screws, nuts, cable ties, tape, wire offcuts, coins; ``strangers`` per image) as
+unlabelled clutter, more parts touching and in heaps, the printed sheet among the surfaces, a
+colour cast and specular glints. It is off by default (``"apart"``), so the shipped model's
+recipe draws the same images as before.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import numpy as np
 
 from sorter_gui.domain.catalogue import CatalogueError, describe
 from sorter_gui.sim.geometry import CameraMount
+from sorter_gui.sim.hostile import TABLE_BACKGROUNDS
+from sorter_gui.sim.hostile_light import make_table_background
 from sorter_gui.sim.looks import (
     WIDTH_RANGE_MM,
     PartLook,
@@ -38,6 +46,7 @@ from sorter_gui.sim.render import (
     Shadow,
     Sprite,
     add_noise,
+    apply_lighting,
     composite,
     image_axis_matrix,
     make_background,
@@ -46,6 +55,7 @@ from sorter_gui.sim.render import (
     visible_masks,
 )
 from sorter_gui.sim.scene import check_angle_mode, draw_image_angle
+from sorter_gui.sim.stranger_looks import STRANGER_KINDS, stranger_look
 from sorter_gui.vision.detection import CATEGORIES, direction_of_angle
 
 
@@ -82,6 +92,8 @@ class SynthOptions:
     catalogue: tuple[str, ...] | None = None  # part names the labels index; None: CATEGORIES
     distractors: tuple[str, ...] = ()  # renderable parts drawn unlabelled (clutter)
     distractor_count: int | tuple[int, int] = (0, 3)
+    table: str = "apart"  # "hostile": strangers, heaps, printed sheets, colour cast, glints
+    strangers: int | tuple[int, int] = (1, 4)  # with table="hostile": strangers per image
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -102,9 +114,10 @@ def check_options(raw: dict[str, Any]) -> SynthOptions:
             f"synth_sample: unknown option(s) {', '.join(unknown)}; expected {', '.join(known)}"
         )
     opts = SynthOptions(**raw)
-    if opts.background is not None and opts.background not in BACKGROUNDS:
+    surfaces = TABLE_BACKGROUNDS if opts.table == "hostile" else BACKGROUNDS
+    if opts.background is not None and opts.background not in surfaces:
         raise ValueError(
-            f"synth_sample: background {opts.background!r}; expected one of {BACKGROUNDS}"
+            f"synth_sample: background {opts.background!r}; expected one of {surfaces}"
         )
     names = check_renderable(opts.names, "synth_sample: catalogue")
     k = len(names)
@@ -123,6 +136,8 @@ def check_options(raw: dict[str, Any]) -> SynthOptions:
                 f"{describe(names)}; an unlabelled one would be a wrong label"
             )
     check_angle_mode(opts.angles, "synth_sample")
+    if opts.table not in ("apart", "hostile"):
+        raise ValueError(f"synth_sample: table must be 'apart' or 'hostile', got {opts.table!r}")
     if opts.boxes not in ("visible", "full"):
         raise ValueError(f"synth_sample: boxes must be 'visible' or 'full', got {opts.boxes!r}")
     if not 0 <= opts.max_overlap < 1:
@@ -157,6 +172,20 @@ def _overlap_fraction(occupied: np.ndarray, poly: np.ndarray) -> tuple[float, tu
     return float((mask & occupied[window]).sum()) / area, window, mask
 
 
+def _hostile_light(image: np.ndarray, sprites: list, rng: np.random.Generator) -> np.ndarray:
+    """A colour cast (the light's colour temperature) and glints on a few parts' ends."""
+    for sprite, *_rest in sprites:
+        if rng.random() < 0.25:
+            ys, xs = np.nonzero(sprite.mask())
+            if len(xs):
+                i = int(rng.integers(len(xs)))
+                centre = (int(sprite.x0 + xs[i]), int(sprite.y0 + ys[i]))
+                cv2.circle(image, centre, int(rng.integers(1, 3)), (255, 255, 255), -1, cv2.LINE_AA)
+    warm = float(rng.uniform(-0.12, 0.12))
+    gains = np.diag([1.0 + warm, 1.0, 1.0 - warm]).astype(np.float32)
+    return cv2.transform(image, gains)
+
+
 def synth_sample(
     seed: int, width: int = 1280, height: int = 1024, **options: Any
 ) -> tuple[np.ndarray, list[PartAnnotation]]:
@@ -181,10 +210,17 @@ def synth_sample(
         if isinstance(opts.parts, int)
         else int(rng.integers(opts.parts[0], opts.parts[1] + 1))
     )
-    kind = opts.background or BACKGROUNDS[int(rng.integers(len(BACKGROUNDS)))]
+    hostile = opts.table == "hostile"
+    surfaces = TABLE_BACKGROUNDS if hostile else BACKGROUNDS
+    kind = opts.background or surfaces[int(rng.integers(len(surfaces)))]
     lighting = Lighting.random(rng) if opts.lighting else Lighting((0.0, 0.0), 0.0, 1.0)
     light = lighting.field(w, h) if opts.lighting else None
-    image = make_background(kind, w, h, rng, px_per_mm=scale, light=light)
+    if kind == "printed":
+        image = make_table_background(kind, w, h, rng, px_per_mm=scale)
+        if light is not None:
+            image = apply_lighting(image, lighting)
+    else:
+        image = make_background(kind, w, h, rng, px_per_mm=scale, light=light)
     light_dir = rng.uniform(0, 2 * math.pi)
     shadow = None
     if opts.shadows:
@@ -207,6 +243,13 @@ def synth_sample(
         extra = count if isinstance(count, int) else int(rng.integers(count[0], count[1] + 1))
         slots += [opts.distractors[int(rng.integers(len(opts.distractors)))] for _ in range(extra)]
         slots = [slots[int(i)] for i in rng.permutation(len(slots))]
+    if hostile:
+        count = opts.strangers
+        extra = count if isinstance(count, int) else int(rng.integers(count[0], count[1] + 1))
+        slots += [STRANGER_KINDS[int(rng.integers(len(STRANGER_KINDS)))] for _ in range(extra)]
+        slots = [slots[int(i)] for i in rng.permutation(len(slots))]
+    touching = max(opts.touching, 0.5) if hostile else opts.touching
+    max_overlap = max(opts.max_overlap, 0.35) if hostile else opts.max_overlap
     for clutter in slots:
         if clutter is None:
             category = int(drawn[int(rng.integers(len(drawn)))])
@@ -214,13 +257,13 @@ def synth_sample(
         else:
             category, kind = -1, clutter
         angle = draw_image_angle(rng, opts.angles, opts.angle_jitter_deg) % 180.0
-        look = random_look(kind, rng)
+        look = stranger_look(kind, rng) if kind in STRANGER_KINDS else random_look(kind, rng)
         length_px, width_px = look.length_mm * scale, look.width_mm * scale
         margin = length_px / 2 + 2
         if w <= 2 * margin or h <= 2 * margin:
             continue
         for _attempt in range(25):
-            if placed and rng.random() < opts.touching:
+            if placed and rng.random() < touching:
                 pcx, pcy, pang, plook = placed[int(rng.integers(len(placed)))]
                 gap = (plook.width_mm + look.width_mm) / 2 * scale * rng.uniform(0.95, 1.15)
                 a = math.radians(pang + 90.0)
@@ -235,7 +278,7 @@ def synth_sample(
                 continue
             poly = _rect_polygon(cx, cy, angle, length_px, width_px)
             frac, window, mask = _overlap_fraction(occupied, poly)
-            if frac <= opts.max_overlap:
+            if frac <= max_overlap:
                 occupied[window] |= mask
                 placed.append((cx, cy, angle, look))
                 break
@@ -246,6 +289,8 @@ def synth_sample(
         composite(image, sprite, lighting.at(cx, cy, w, h))
         sprites.append((sprite, category, angle, cx, cy))
 
+    if hostile:
+        image = _hostile_light(image, sprites, rng)
     if opts.blur > 0:
         sigma = float(rng.uniform(0, opts.blur))
         if sigma > 0.15:

@@ -249,3 +249,18 @@ def test_a_hostile_reset_stays_hostile() -> None:
     scene = world.reset(7, 12)
     assert len(scene.parts) == 15 and scene.look is not None and not scene.look.plain
     assert math.isfinite(scene.look.drift_picks)
+
+
+def test_hostile_synthetic_images_draw_strangers_unlabelled_and_apart_stays_as_it_was() -> None:
+    from sorter_gui.sim.synth import synth_sample
+
+    plain, plain_labels = synth_sample(11, 320, 256)
+    again, again_labels = synth_sample(11, 320, 256, table="apart")
+    assert np.array_equal(plain, again) and plain_labels == again_labels
+    image, labels = synth_sample(11, 320, 256, table="hostile", strangers=4, parts=3)
+    assert not np.array_equal(image, plain)
+    assert len(labels) <= 3 and all(lab.category in range(3) for lab in labels)
+    printed, _ = synth_sample(2, 320, 256, table="hostile", background="printed")
+    assert printed.shape == (256, 320, 3)
+    with pytest.raises(ValueError, match="background 'printed'"):
+        synth_sample(2, 320, 256, background="printed")
