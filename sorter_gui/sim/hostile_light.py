@@ -133,9 +133,13 @@ class FrameEffects:
         y1 = min(math.ceil(px[:, 1].max()) + pad, h)
         if x1 <= x0 or y1 <= y0:
             return 0, 0, np.zeros((0, 0), np.float32)
-        mask = np.zeros((y1 - y0, x1 - x0), np.float32)
-        cv2.fillConvexPoly(mask, np.round(px - [x0, y0]).astype(np.int32), 1.0, cv2.LINE_AA)
-        mask = cv2.GaussianBlur(mask, (0, 0), blur)
+        # soft: drawn and blurred at 1/8 of the resolution, then scaled up
+        f = 8
+        small = np.zeros(((y1 - y0) // f + 1, (x1 - x0) // f + 1), np.float32)
+        pts = np.round((px - [x0, y0]) / f * 16).astype(np.int32)
+        cv2.fillConvexPoly(small, pts, 1.0, cv2.LINE_AA, 4)
+        small = cv2.GaussianBlur(small, (0, 0), blur / f)
+        mask = cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
         return x0, y0, (1.0 - self.look.arm_shadow * mask).astype(np.float32)
 
     # --- glints -----------------------------------------------------------------------
