@@ -276,5 +276,6 @@ def resolve_paths(config: AppConfig, base: Path) -> AppConfig:
                 update={"file": fix(config.calibration.file)}
             ),
             "job": config.job.model_copy(update={"records": fix(config.job.records)}),
+            "sim": config.sim.model_copy(update={"scene": fix(config.sim.scene)}),
         }
     )

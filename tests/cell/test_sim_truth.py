@@ -8,8 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sorter_gui.config import save_toml
+import pytest
+
+from sorter_gui.cell.backends import build_cell
+from sorter_gui.config import ConfigError, SimConfig, load_app_config, save_toml
 from sorter_gui.sim.cell_config import sim_config
+from sorter_gui.sim.hostile import make_hostile_scene
 from sorter_gui.sim.scene import SimPart, SimScene, make_scene
 from sorter_gui.sim.scene_file import write_scene_file
 
@@ -68,3 +72,19 @@ def test_a_bad_scene_file_is_one_line_naming_it(tmp_path: Path) -> None:
     assert proc.returncode == 2 and str(bad) in err and "'names'" in err
     proc = run("--config", str(config), "--scene", str(bad), "--no-records")
     assert proc.returncode == 2 and "--scene needs --sim" in proc.stderr
+
+
+def test_sim_scene_in_a_config_is_found_beside_it_and_a_bad_one_is_named(tmp_path: Path) -> None:
+    scene = make_hostile_scene(8, 6)
+    write_scene_file(tmp_path / "table.json", scene)
+    path = tmp_path / "cell.toml"
+    cfg = sim_config(tmp_path / "jobs.sqlite")
+    save_toml(path, cfg.model_copy(update={"sim": SimConfig(scene=Path("table.json"))}))
+    config = load_app_config(path)
+    assert config.sim.scene == tmp_path / "table.json"
+    world = build_cell(config).world
+    assert {p.id for p in world.parts} == {p.id for p in scene.parts}
+    assert world.lies_on() == dict(scene.on) and world.look == scene.look
+    (tmp_path / "table.json").write_text("[]")
+    with pytest.raises(ConfigError, match=r"sim\.scene: .*table\.json: not a simulated scene"):
+        build_cell(load_app_config(path))
