@@ -6,8 +6,9 @@ each sorted by the real ``sorter-job`` code path (``build_cell`` + ``run_job``, 
 config otherwise) with each detector, the arm's clock sped up. Scored by ``SimWorld.sim_truth``
 (what ``sorter-job --json`` prints as ``sim_truth``): catalogue parts sorted into their own
 bin, strangers in any bin, parts in a wrong bin, first-attempt grasp success (parts picked at
-the first grasp aimed at them, of the parts grasped at), grasps at a covered part, and why the
-parts left are left. Prints one markdown table, both detectors in it.
+the first grasp aimed at them, of the parts grasped at), grasps at a covered part, grasps more
+than 3 mm from any part's centre (``--bump-px``: after the camera is bumped), and why the parts
+left are left. Prints one markdown table, both detectors in it.
 
     .venv/bin/python benchmarks/hostile.py [--tables 20] [--parts 24] [--strangers 3]
         [--detector diffddet|classic] [--bump-px 0] [--json OUT]
@@ -69,6 +70,7 @@ def row(detector: str, runs: list[dict[str, Any]]) -> str:
     tried = sum(t["grasps"]["parts_tried"] for t in truths)
     first = sum(t["grasps"]["first_attempt_ok"] for t in truths)
     covered = sum(t["grasps"]["on_covered"] for t in truths)
+    astray = sum(t["grasps"]["astray"] for t in truths)
     grasps = sum(t["grasps"]["tried"] for t in truths)
     reasons = collections.Counter(e["reason"] for t in truths for e in t["left"])
     left = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) or "none"
@@ -77,7 +79,7 @@ def row(detector: str, runs: list[dict[str, Any]]) -> str:
         f"| {detector} ({runs[0]['detector_class']}) | {len(runs)} | "
         f"{100 * sorted_ok / max(total, 1):.1f} % ({sorted_ok}/{total}) | {strangers} | {wrong} | "
         f"{100 * first / max(tried, 1):.1f} % ({first}/{tried}) | {grasps} | {covered} | "
-        f"{left} | {seconds:.0f} |"
+        f"{astray} | {left} | {seconds:.0f} |"
     )
 
 
@@ -93,9 +95,9 @@ def report(results: dict[str, list[dict[str, Any]]], args: argparse.Namespace) -
         + f"; CPU {platform.processor() or platform.machine()}, load {load:.1f}.",
         "",
         "| detector | tables | sorted into own bin | strangers binned | wrong bin | "
-        "first-attempt grasp success | grasps | grasps on covered parts | left (sim's reason) "
-        "| s / job |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+        "first-attempt grasp success | grasps | grasps on covered parts | grasps > 3 mm off | "
+        "left (sim's reason) | s / job |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
         *(row(d, runs) for d, runs in results.items()),
         "",
         "Targets (issue 20): >= 98 % sorted, 0 strangers binned, 0 in a wrong bin, >= 95 % "

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import cv2
 import numpy as np
 
 from sorter_gui.sim.canvas import LEAD, Canvas, Colour, PartLook, tint
@@ -184,11 +185,11 @@ def _draw_coin(cv: Canvas, look: PartLook) -> None:
     rim = (rad > r * 0.86) & (rad <= r * 0.93)
     cv.colour[rim] *= 0.78
     rng = np.random.default_rng(look.pins)
-    relief = rng.random((9, 9)).astype(np.float32)
-    gi = np.clip(((xx / r + 1) * 4).astype(int), 0, 8)
-    gj = np.clip(((yy / r + 1) * 4).astype(int), 0, 8)
-    inner = (rad < r * 0.8) & (relief[gj, gi] > 0.6)
-    cv.colour[inner] *= 0.88
+    relief = cv2.resize(rng.random((6, 6)).astype(np.float32), (cv.w, cv.h), cv2.INTER_CUBIC)
+    relief = cv2.GaussianBlur(relief, (0, 0), max(cv.w / 40, 0.5))
+    inner = rad < r * 0.8
+    shade = np.where(inner, 0.97 - 0.2 * np.clip(relief - 0.55, 0, 0.3) / 0.3, 1.0)
+    cv.colour *= shade[..., None].astype(np.float32)
 
 
 SIZES: dict[str, Callable[[np.random.Generator], Size]] = {

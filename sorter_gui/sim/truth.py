@@ -10,7 +10,8 @@
   ``out of reach``, ``blocked`` (no grasp across its axis clears the neighbours, with jaws on),
   ``held`` (in the jaws), else ``unpicked`` (unseen, or seen and not picked);
 - ``grasps``: grasps tried, parts tried, parts picked at their first try, tries at a covered part,
-  strangers lifted, disturbed parts; ``camera_shift_px``: the bumped camera's shift now.
+  strangers lifted, disturbed parts, grasps astray (more than 3 mm from the nearest part's
+  centre, as a bumped camera makes them); ``camera_shift_px``: the bumped camera's shift now.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ def sim_truth(world: SimWorld) -> dict[str, Any]:
             "on_covered": stats.on_covered,
             "strangers_picked": stats.stranger_picks,
             "disturbed": len(stats.disturbed),
+            "astray": stats.astray,
         },
         "camera_shift_px": list(world._shift()),
     }

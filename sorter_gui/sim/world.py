@@ -74,6 +74,7 @@ class _Stats:
     on_covered: int = 0  # grasps at a part another lay on
     disturbed: list[tuple[str, str]] = field(default_factory=list)  # (part id, what happened)
     stranger_picks: int = 0  # strangers the jaws lifted (never a good thing)
+    astray: int = 0  # grasps more than 3 mm from the nearest part's centre
 
 
 class SimWorld:

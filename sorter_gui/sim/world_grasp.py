@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from sorter_gui.sim.world import SimWorld
 
 log = logging.getLogger(__name__)
+ASTRAY_MM = 3.0  # a grasp farther than this from the nearest part's centre went astray
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ def close_gripper(
         levels = world._levels()
         nearest = grasp_target(tool, world._parts, levels)
         dist = math.hypot(nearest.x_mm - tool.x, nearest.y_mm - tool.y)
+        world._stats.astray += dist > ASTRAY_MM
         reach = nearest.length_mm / 2 + 4.0  # the open jaws can touch it
         top = _base_z(world, nearest) + nearest.height_mm + z_tolerance_mm
         if tool.z > top:

@@ -264,3 +264,15 @@ def test_hostile_synthetic_images_draw_strangers_unlabelled_and_apart_stays_as_i
     assert printed.shape == (256, 320, 3)
     with pytest.raises(ValueError, match="background 'printed'"):
         synth_sample(2, 320, 256, background="printed")
+
+
+def test_a_grasp_far_from_every_part_is_counted_astray() -> None:
+    p = part("p", 220.0, 0.0)
+    world = SimWorld(SimScene(0, (p,)))
+    world.set_tool_pose(Pose(220.0, 2.0, Z, 0.0))  # within reach of the part, off its centre
+    world.close_gripper(1.5, 10.0)
+    world.open_gripper()
+    assert world.sim_truth()["grasps"]["astray"] == 0
+    world.set_tool_pose(Pose(224.0, 0.0, Z, 0.0))
+    world.close_gripper(1.5, 10.0)
+    assert world.sim_truth()["grasps"]["astray"] == 1
