@@ -243,7 +243,14 @@ def _camera_axes(mount: CameraMount, x: float, y: float) -> tuple[float, float]:
 class _Placer:
     """Places parts one by one: free, right next to a placed one, or partly on one."""
 
-    def __init__(self, mount, limits, margin_mm, angles, rng) -> None:
+    def __init__(
+        self,
+        mount: CameraMount,
+        limits: ArmLimits,
+        margin_mm: float,
+        angles: str,
+        rng: np.random.Generator,
+    ) -> None:
         self.mount, self.limits, self.rng, self.angles = mount, limits, rng, angles
         self.geometry = mount.geometry()
         self.hu = mount.view_mm[0] / 2 - margin_mm

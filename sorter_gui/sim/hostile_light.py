@@ -11,12 +11,18 @@ metal that come and go as the light moves, and the bumped camera's image shift.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from sorter_gui.sim.geometry import CameraGeometry
 from sorter_gui.sim.render import make_background
+
+if TYPE_CHECKING:
+    from sorter_gui.domain.arm import Pose
+    from sorter_gui.sim.hostile import TableLook
+    from sorter_gui.sim.world import WorldSnapshot
 
 _LIGHT_DIR_MM = np.array([28.0, 22.0])  # where the arm's shadow falls from the tool
 
@@ -68,7 +74,7 @@ def make_table_background(
 class FrameEffects:
     """What the hostile table's light and camera do to each live frame."""
 
-    def __init__(self, look, geometry: CameraGeometry, seed: int = 0) -> None:
+    def __init__(self, look: TableLook, geometry: CameraGeometry, seed: int = 0) -> None:
         self.look = look
         self.geometry = geometry
         self.seed = int(seed)
@@ -85,7 +91,7 @@ class FrameEffects:
             level *= 1.0 + look.flicker * float(np.clip(rng.standard_normal(), -3, 3))
         return level * (1.0 + warm), level, level * (1.0 - warm)
 
-    def apply(self, image: np.ndarray, snap, frame_index: int) -> np.ndarray:
+    def apply(self, image: np.ndarray, snap: WorldSnapshot, frame_index: int) -> np.ndarray:
         """The frame as the camera sees it under this light (``image`` may be changed)."""
         look = self.look
         if look.arm_shadow > 0:
@@ -103,7 +109,7 @@ class FrameEffects:
         return image
 
     # --- the arm's shadow -------------------------------------------------------------
-    def _arm_shadow(self, image: np.ndarray, tool) -> None:
+    def _arm_shadow(self, image: np.ndarray, tool: Pose) -> None:
         key = (round(tool.x, 1), round(tool.y, 1), round(tool.z, 0))
         if self._shadow is None or self._shadow[0] != key:
             self._shadow = (key, self._shadow_patch(tool, image.shape[1], image.shape[0]))
@@ -114,7 +120,7 @@ class FrameEffects:
         roi = image[y0 : y0 + gh, x0 : x0 + gw]
         roi[:] = cv2.multiply(roi, cv2.merge([gain, gain, gain]), dtype=cv2.CV_8U)
 
-    def _shadow_patch(self, tool, w: int, h: int) -> tuple[int, int, np.ndarray]:
+    def _shadow_patch(self, tool: Pose, w: int, h: int) -> tuple[int, int, np.ndarray]:
         tip = np.array([tool.x, tool.y])
         base = -tip / max(float(np.linalg.norm(tip)), 1e-6)
         side = np.array([-base[1], base[0]])
@@ -143,7 +149,7 @@ class FrameEffects:
         return x0, y0, (1.0 - self.look.arm_shadow * mask).astype(np.float32)
 
     # --- glints -----------------------------------------------------------------------
-    def _glints(self, image: np.ndarray, snap, frame_index: int) -> None:
+    def _glints(self, image: np.ndarray, snap: WorldSnapshot, frame_index: int) -> None:
         """Small saturated highlights on some metal ends (leads, screws, coins), each lit
         while the drifting light is at its angle."""
         phase = 2 * math.pi * snap.clock / max(self.look.drift_picks, 1e-6)

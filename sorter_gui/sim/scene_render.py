@@ -14,6 +14,7 @@ import numpy as np
 
 from sorter_gui.domain.arm import GripperState, Pose
 from sorter_gui.sim.geometry import CameraGeometry
+from sorter_gui.sim.hostile import TableLook
 from sorter_gui.sim.hostile_light import FrameEffects, make_table_background
 from sorter_gui.sim.render import (
     Lighting,
@@ -49,15 +50,15 @@ class WorldRenderer:
         shadows: bool = True,
         bins: dict[str, tuple[float, float, float]] | None = None,
         bin_radius_mm: float = 25.0,
-        look: object = None,
+        look: TableLook | None = None,
     ) -> None:
         """``look``: the hostile table's :class:`~sorter_gui.sim.hostile.TableLook` (its surface
         replaces ``background``; its light, glints and bump change every frame)."""
         self.geometry = geometry
         self.look = look
         if look is not None:
-            background = look.background  # type: ignore[attr-defined]
-        plain = look is None or look.plain  # type: ignore[attr-defined]
+            background = look.background
+        plain = look is None or look.plain
         self.effects = None if plain else FrameEffects(look, geometry, seed)
         w, h = geometry.width, geometry.height
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xCA3]))

@@ -172,7 +172,11 @@ def _overlap_fraction(occupied: np.ndarray, poly: np.ndarray) -> tuple[float, tu
     return float((mask & occupied[window]).sum()) / area, window, mask
 
 
-def _hostile_light(image: np.ndarray, sprites: list, rng: np.random.Generator) -> np.ndarray:
+def _hostile_light(
+    image: np.ndarray,
+    sprites: list[tuple[Sprite, int, float, float, float]],
+    rng: np.random.Generator,
+) -> np.ndarray:
     """A colour cast (the light's colour temperature) and glints on a few parts' ends."""
     for sprite, *_rest in sprites:
         if rng.random() < 0.25:

@@ -97,6 +97,7 @@ class SimWorld:
         settings: HostileSettings | None = None,
     ) -> None:
         """``jaws``: the gripper's jaws take room on the table (None: they take none);
+        ``settings``: the hostile features a :meth:`reset` draws (None: today's table);
         ``bins``: {bin name: drop point} (default: one per paper part); ``part_names``: the
         catalogue :meth:`reset` draws tables from (default: the scene's, else the paper's);
         ``part_bins``: {part name: bin name} where a bin is not named after its part."""
@@ -124,7 +125,7 @@ class SimWorld:
         self._persist_path: Path | None = None
         self._on: dict[str, str] = {}  # upper part id -> the part it lies on
         self.jaws = jaws
-        self.settings = settings  # what a reset draws (None or plain: today's table)
+        self.settings = settings
         self.scene = scene
         if scene is not None:
             self.load_scene(scene)
@@ -181,13 +182,11 @@ class SimWorld:
     def reset(self, seed: int, parts: int, **scene_options: object) -> SimScene:
         """A new seeded table of ``parts`` parts of the world's catalogue (a hostile one when
         the table it replaces was: :func:`sorter_gui.sim.hostile.make_hostile_scene`)."""
-        scene_options.setdefault("names", self.part_names)
+        options: dict[str, Any] = {"names": self.part_names, "mount": self.mount, **scene_options}
         if self.settings is not None and not self.settings.plain:
-            scene = make_hostile_scene(
-                seed, parts, self.settings, mount=self.mount, **scene_options
-            )  # type: ignore[arg-type]
+            scene = make_hostile_scene(seed, parts, self.settings, **options)
         else:
-            scene = make_scene(seed, parts, mount=self.mount, **scene_options)  # type: ignore[arg-type]
+            scene = make_scene(seed, parts, **options)
         self.load_scene(scene)
         return scene
 
