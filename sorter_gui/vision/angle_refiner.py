@@ -11,7 +11,7 @@ so one refiner serves any catalogue.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import cv2
 import numpy as np
@@ -53,11 +53,13 @@ def crop_parts(
     boxes_xyxy: np.ndarray,
     angles_deg: Sequence[float] | np.ndarray,
     cfg: RefinerConfig,
+    fill: tuple[float, ...] | None = None,
 ) -> np.ndarray:
-    """(N, crop, crop, 3) uint8 crops, one per box, turned by its angle."""
+    """(N, crop, crop, 3) uint8 crops, one per box, turned by its angle; outside the frame
+    ``fill`` (default :func:`crop_fill`)."""
     boxes = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
     out = np.empty((len(boxes), cfg.crop, cfg.crop, 3), np.uint8)
-    fill = tuple(float(v) for v in np.median(image[::8, ::8].reshape(-1, 3), axis=0))
+    fill = crop_fill(image) if fill is None else fill
     for i, (box, angle) in enumerate(zip(boxes, angles_deg, strict=True)):
         centre = ((box[0] + box[2]) / 2.0, (box[1] + box[3]) / 2.0)
         diagonal = math.hypot(box[2] - box[0], box[3] - box[1])
@@ -71,6 +73,11 @@ def crop_parts(
             borderValue=fill,
         )
     return out
+
+
+def crop_fill(image: np.ndarray) -> tuple[float, ...]:
+    """The colour a crop reaching outside the frame is filled with: the frame's median."""
+    return tuple(float(v) for v in np.median(image[::8, ::8].reshape(-1, 3), axis=0))
 
 
 def _block(cin: int, cout: int, kernel: int, stride: int) -> nn.Sequential:
@@ -111,11 +118,15 @@ def crops_to_tensor(crops: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(crops)).permute(0, 3, 1, 2).float()
 
 
-def residual_from_vectors(vectors: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+def residual_from_vectors(vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, 2) → residual angles in [-90, 90) degrees and the vectors' lengths."""
-    v = vectors.detach().float().cpu().numpy()
+    v = np.asarray(vectors, dtype=np.float64)
     delta = np.degrees(np.arctan2(v[:, 1], v[:, 0])) / 2.0
     return delta, np.linalg.norm(v, axis=1)
+
+
+#: the refiner's network as the detector runs it: uint8 BGR crops (N, S, S, 3) → vectors (N, 2)
+ReadCrops = Callable[[np.ndarray], np.ndarray]
 
 
 @torch.no_grad()
@@ -126,18 +137,36 @@ def refine_angles(
     angles_deg: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Refined angles in [0, 180) and the last pass's confidence (vector length), per box."""
+    was_training = refiner.training
+    refiner.eval()
+    device = next(refiner.parameters()).device
+
+    def read(crops: np.ndarray) -> np.ndarray:
+        return refiner(crops_to_tensor(crops).to(device)).float().cpu().numpy()
+
+    try:
+        return refine_with(read, refiner.cfg, image, boxes_xyxy, angles_deg)
+    finally:
+        refiner.train(was_training)
+
+
+def refine_with(
+    read: ReadCrops,
+    cfg: RefinerConfig,
+    image: np.ndarray,
+    boxes_xyxy: np.ndarray,
+    angles_deg: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`refine_angles` with the refiner's network given as ``read`` (eager or exported):
+    each pass cuts every box's crop and reads them all in one batch."""
     angles = np.asarray(angles_deg, dtype=np.float64).copy()
     confidence = np.ones(len(angles))
     if len(angles) == 0:
         return angles, confidence
-    was_training = refiner.training
-    refiner.eval()
-    device = next(refiner.parameters()).device
-    try:
-        for _ in range(refiner.cfg.passes):
-            crops = crops_to_tensor(crop_parts(image, boxes_xyxy, angles, refiner.cfg))
-            delta, confidence = residual_from_vectors(refiner(crops.to(device)))
-            angles = (angles + delta) % 180.0
-    finally:
-        refiner.train(was_training)
+    fill = crop_fill(image)
+    for _ in range(cfg.passes):
+        delta, confidence = residual_from_vectors(
+            read(crop_parts(image, boxes_xyxy, angles, cfg, fill))
+        )
+        angles = (angles + delta) % 180.0
     return angles, confidence

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from sorter_gui.vision.angle_refiner import AngleRefiner, refine_angles
+from sorter_gui.vision.angle_refiner import AngleRefiner, ReadCrops, refine_with
 from sorter_gui.vision.detection import (
     DIRECTION_DEGREES,
     Detection,
@@ -17,24 +18,29 @@ from sorter_gui.vision.detection import (
     direction_of_angle,
 )
 from sorter_gui.vision.diffddet.checkpoint import CheckpointError, load_model, load_refiner
-from sorter_gui.vision.diffddet.model import PIXEL_MEAN_BGR, DiffDDet
+from sorter_gui.vision.diffddet.head import StageOutput
+from sorter_gui.vision.diffddet.model import PIXEL_MEAN_BGR, DiffDDet, Prediction
+from sorter_gui.vision.diffddet.runtime import OrtNetwork, TorchNetwork, choose_network
 from sorter_gui.vision.letterbox import Letterbox, letterbox_for
 
 log = logging.getLogger(__name__)
 
 
-def image_to_tensor(image: np.ndarray, width: int, height: int) -> tuple[torch.Tensor, Letterbox]:
-    """BGR uint8 (H, W, 3) → (3, height, width) float tensor (letterboxed: one scale for both
-    axes, so angles survive) and the letterbox that maps boxes back to the frame."""
+def letterboxed(image: np.ndarray, width: int, height: int) -> tuple[np.ndarray, Letterbox]:
+    """BGR uint8 (H, W, 3) → uint8 (height, width, 3), letterboxed (one scale for both axes,
+    so angles survive; the rest the mean pixel), and the letterbox that maps boxes back to the
+    frame. The network converts it to float itself."""
     if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3:
         shape = getattr(image, "shape", None)
         raise ValueError(f"detect: expected a BGR image of shape (H, W, 3), got shape {shape}")
     if image.dtype != np.uint8:
         raise ValueError(f"detect: expected a uint8 image, got dtype {image.dtype}")
     box = letterbox_for(image, width, height)
-    fitted = box.apply(image, PIXEL_MEAN_BGR)
-    tensor = torch.from_numpy(np.ascontiguousarray(fitted)).permute(2, 0, 1).float()
-    return tensor, box
+    return np.ascontiguousarray(box.apply(image, PIXEL_MEAN_BGR)), box
+
+
+#: the stages of ``detect_batch`` timed in ``DiffDDetDetector.last_timings`` (seconds)
+STAGES = ("letterbox", "backbone", "head", "boxes", "refiner crops", "refiner net")
 
 
 class DiffDDetDetector(Detector):
@@ -43,7 +49,10 @@ class DiffDDetDetector(Detector):
     ``steps`` DDIM steps (1 is the usual choice; more ensemble and NMS); ``seed`` fixes the
     random starting boxes so the same frame gives the same detections. With a ``refiner``,
     each detection's angle is read again from the frame's own pixels. ``part_names`` (and
-    ``catalogue``) are the model's parts, which ``Detection.category`` indexes.
+    ``catalogue``) are the model's parts, which ``Detection.category`` indexes. ``network``
+    runs the backbone, head and refiner (``runtime.TorchNetwork``, the default, or
+    ``runtime.OrtNetwork`` on the exported graphs); ``runtime`` names it. ``last_timings``
+    holds the last call's seconds per stage (:data:`STAGES`).
     """
 
     name = "diffddet"
@@ -57,6 +66,7 @@ class DiffDDetDetector(Detector):
         seed: int = 0,
         refiner: AngleRefiner | None = None,
         direction_from: str = "angle",
+        network: TorchNetwork | OrtNetwork | None = None,
     ) -> None:
         if steps < 1:
             raise ValueError(f"steps must be >= 1, got {steps}")
@@ -72,55 +82,103 @@ class DiffDDetDetector(Detector):
         if direction_from not in ("angle", "head"):
             raise ValueError(f"direction_from must be 'angle' or 'head', got {direction_from!r}")
         self.direction_from = direction_from
+        self.network = TorchNetwork(self.model, self.refiner) if network is None else network
+        self.last_timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+
+    @property
+    def runtime(self) -> str:
+        """Where the network runs: ``"torch"`` (eager) or ``"onnxruntime"``."""
+        return self.network.runtime
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         return self.detect_batch([image])[0]
 
+    @torch.no_grad()
     def detect_batch(self, images: Sequence[np.ndarray]) -> list[list[Detection]]:
         cfg = self.model.cfg
-        tensors, boxes = [], []
+        timings = dict.fromkeys(STAGES, 0.0)
+        clock = time.perf_counter()
+        fitted, boxes = [], []
         for image in images:
-            t, box = image_to_tensor(image, cfg.input_width, cfg.input_height)
-            tensors.append(t)
+            f, box = letterboxed(image, cfg.input_width, cfg.input_height)
+            fitted.append(f)
             boxes.append(box)
-        if not tensors:
+        if not fitted:
             return []
+        batch = fitted[0][None] if len(fitted) == 1 else np.stack(fitted)
+        now = time.perf_counter()
+        timings["letterbox"], clock = now - clock, now
+        feats = self.network.features(batch)
+        now = time.perf_counter()
+        timings["backbone"], clock = now - clock, now
         generator = torch.Generator().manual_seed(self.seed)
-        batch = torch.stack(tensors).to(self.device)
-        preds = self.model.predict(batch, steps=self.steps, generator=generator)
+        size = torch.tensor(
+            [cfg.input_width, cfg.input_height] * 2, dtype=torch.float32, device=self.device
+        )
+
+        def head(f: list[torch.Tensor], proposals: torch.Tensor, t: torch.Tensor) -> StageOutput:
+            start = time.perf_counter()
+            out = self.network.head(f, proposals, t)
+            timings["head"] += time.perf_counter() - start
+            return out
+
+        def read(crops: np.ndarray) -> np.ndarray:
+            start = time.perf_counter()
+            out = self.network.refine(crops)
+            timings["refiner net"] += time.perf_counter() - start
+            return out
+
         out = []
-        for image, pred, box in zip(images, preds, boxes, strict=True):
-            kept = pred.select(pred.scores >= self.score_threshold)
-            frame_boxes = box.boxes_to_frame(kept.boxes.cpu().numpy())
-            scores = kept.scores.cpu().numpy()
-            cats = kept.categories.cpu().numpy()
-            dirs = kept.directions.cpu().numpy()
-            if kept.angles is not None and kept.angle_confidence is not None:
-                angles = kept.angles.cpu().numpy().astype(float)
-                confidence = kept.angle_confidence.cpu().numpy().astype(float)
-            else:
-                angles = np.array([float(DIRECTION_DEGREES[d]) for d in dirs])
-                confidence = np.zeros(len(dirs))
-            if self.refiner is not None and len(angles):
-                angles, refined = refine_angles(self.refiner, image, frame_boxes, angles)
-                confidence = np.minimum(confidence, refined) if kept.angles is not None else refined
-            if kept.angles is not None or self.refiner is not None:
-                dirs, confidence = settle_directions(dirs, angles, confidence, self.direction_from)
-            order = np.argsort(-scores, kind="stable")
-            out.append(
-                [
-                    Detection(
-                        box_xyxy=tuple(float(v) for v in frame_boxes[i]),  # type: ignore[arg-type]
-                        category=int(cats[i]),
-                        direction=int(dirs[i]),
-                        score=float(scores[i]),
-                        angle_deg=float(angles[i]),
-                        angle_confidence=float(confidence[i]),
-                    )
-                    for i in order
-                ]
+        for i, (image, box) in enumerate(zip(images, boxes, strict=True)):
+            pred = self.model.sample(
+                [f[i : i + 1] for f in feats], size, self.steps, 0.5, 0.5, generator, head
             )
+            out.append(self._detections(image, box, pred, read, timings))
+        now = time.perf_counter()
+        timings["boxes"] = now - clock - timings["head"] - timings["refiner crops"]
+        timings["boxes"] -= timings["refiner net"]
+        self.last_timings = timings
         return out
+
+    def _detections(
+        self,
+        image: np.ndarray,
+        box: Letterbox,
+        pred: Prediction,
+        read: ReadCrops,
+        timings: dict[str, float],
+    ) -> list[Detection]:
+        kept = pred.select(pred.scores >= self.score_threshold)
+        frame_boxes = box.boxes_to_frame(kept.boxes.cpu().numpy())
+        scores = kept.scores.cpu().numpy()
+        cats = kept.categories.cpu().numpy()
+        dirs = kept.directions.cpu().numpy()
+        if kept.angles is not None and kept.angle_confidence is not None:
+            angles = kept.angles.cpu().numpy().astype(float)
+            confidence = kept.angle_confidence.cpu().numpy().astype(float)
+        else:
+            angles = np.array([float(DIRECTION_DEGREES[d]) for d in dirs])
+            confidence = np.zeros(len(dirs))
+        if self.refiner is not None and len(angles):
+            start = time.perf_counter()
+            net = timings["refiner net"]
+            angles, refined = refine_with(read, self.refiner.cfg, image, frame_boxes, angles)
+            timings["refiner crops"] += time.perf_counter() - start - (timings["refiner net"] - net)
+            confidence = np.minimum(confidence, refined) if kept.angles is not None else refined
+        if kept.angles is not None or self.refiner is not None:
+            dirs, confidence = settle_directions(dirs, angles, confidence, self.direction_from)
+        order = np.argsort(-scores, kind="stable")
+        return [
+            Detection(
+                box_xyxy=tuple(float(v) for v in frame_boxes[i]),  # type: ignore[arg-type]
+                category=int(cats[i]),
+                direction=int(dirs[i]),
+                score=float(scores[i]),
+                angle_deg=float(angles[i]),
+                angle_confidence=float(confidence[i]),
+            )
+            for i in order
+        ]
 
 
 #: a head class this far (degrees) from the measured angle disagrees with it (22.5° is the
@@ -152,9 +210,13 @@ def load_detector(
     steps: int = 1,
     score_threshold: float = 0.5,
     direction_from: str = "angle",
+    runtime: str = "auto",
 ) -> DiffDDetDetector:
     """Load a DiffDDet checkpoint as a ``Detector``; bad files raise ``CheckpointError``.
-    ``direction_from``: see :func:`settle_directions`.
+    ``direction_from``: see :func:`settle_directions`. ``runtime``: "auto" runs the exported
+    graphs beside the checkpoint on ONNX Runtime when both are there (else eager PyTorch),
+    "torch" always eager, "onnxruntime" the export or a ValueError
+    (:func:`runtime.choose_network`).
 
     ``detector.part_names`` / ``detector.catalogue`` are the parts the checkpoint records (the
     paper's three for a version-1 file); compare them with the cell's using
@@ -167,15 +229,23 @@ def load_detector(
         raise ValueError(f"device {device!r} requested but CUDA is not available")
     model, payload = load_model(path, torch_device)
     refiner = load_refiner(payload, path, torch_device)
+    network = choose_network(path, model, refiner, runtime)
     log.info(
-        "loaded DiffDDet %s (%s; parts %s)%s",
+        "loaded DiffDDet %s (%s; parts %s)%s on %s",
         path,
         payload.get("meta", {}).get("description", ""),
         ", ".join(model.cfg.catalogue),
         " with its angle refiner" if refiner is not None else "",
+        network.runtime,
     )
     return DiffDDetDetector(
-        model, torch_device, steps, score_threshold, refiner=refiner, direction_from=direction_from
+        model,
+        torch_device,
+        steps,
+        score_threshold,
+        refiner=refiner,
+        direction_from=direction_from,
+        network=network,
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import torch
@@ -29,6 +30,9 @@ from sorter_gui.vision.diffddet.matcher import MatchCosts, match
 PIXEL_MEAN_BGR = (103.53, 116.28, 123.675)
 PIXEL_STD_BGR = (57.375, 57.12, 58.395)
 MIN_BOX_NORM = 1e-3  # proposals narrower than this (normalised) would pool nothing
+
+#: the head's last stage: (features, proposals (1, N, 4) px, time (1,)) → its outputs
+HeadFn = Callable[[list[torch.Tensor], torch.Tensor, torch.Tensor], StageOutput]
 
 
 @dataclass
@@ -192,7 +196,7 @@ class DiffDDet(nn.Module):
         size = self._size_xyxy(images)
         feats = self.features(images)
         return [
-            self._predict_one(
+            self.sample(
                 [f[i : i + 1] for f in feats],
                 size,
                 steps,
@@ -203,7 +207,14 @@ class DiffDDet(nn.Module):
             for i in range(images.shape[0])
         ]
 
-    def _predict_one(
+    def last_stage(
+        self, feats: list[torch.Tensor], boxes: torch.Tensor, t: torch.Tensor
+    ) -> StageOutput:
+        """The head's last stage for proposals ``boxes`` (1, N, 4) px at time ``t`` (1,)."""
+        return self.head(feats, boxes, t)[-1]
+
+    @torch.no_grad()
+    def sample(
         self,
         feats: list[torch.Tensor],
         size: torch.Tensor,
@@ -211,7 +222,12 @@ class DiffDDet(nn.Module):
         renewal_threshold: float,
         nms_threshold: float,
         generator: torch.Generator | None,
+        head: HeadFn | None = None,
     ) -> Prediction:
+        """One image's detections from its features: ``steps`` DDIM steps through ``head``
+        (default :meth:`last_stage`; an exported head takes the same inputs), box renewal
+        between steps, the steps' outputs ensembled, then NMS."""
+        head = self.last_stage if head is None else head
         n = self.cfg.num_proposals
         device = size.device
         diff = self.diffusion
@@ -220,15 +236,15 @@ class DiffDDet(nn.Module):
         for t, t_next in diff.time_pairs(steps):
             boxes_px = self._norm_to_px(diff.boxes_from_signal(x), size)
             t_tensor = torch.full((1,), t, dtype=torch.int64, device=device)
-            last = self.head(feats, boxes_px[None], t_tensor)[-1]
+            last = head(feats, boxes_px[None], t_tensor)
             logits, out_boxes = last.logits[0], last.boxes[0]
+            collected.append(self._topk(last, size))
+            if t_next < 0:
+                break
             x0 = diff.signal_from_boxes(box_xyxy_to_cxcywh(out_boxes / size)).clamp(
                 -diff.scale, diff.scale
             )
             eps = diff.predict_noise(x, t, x0)
-            collected.append(self._topk(last, size))
-            if t_next < 0:
-                break
             if renewal_threshold > 0:
                 keep = logits.sigmoid().max(dim=1).values > renewal_threshold
                 x0, eps = x0[keep], eps[keep]
@@ -236,7 +252,7 @@ class DiffDDet(nn.Module):
             if x.shape[0] < n:
                 fresh = torch.randn(n - x.shape[0], 4, generator=generator).to(device)
                 x = torch.cat([x, fresh], dim=0)
-        pred = Prediction.concat(collected)
+        pred = collected[0] if len(collected) == 1 else Prediction.concat(collected)
         keep = batched_nms(pred.boxes, pred.scores, pred.categories, nms_threshold)
         return pred.select(keep)
 

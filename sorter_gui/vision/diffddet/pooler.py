@@ -45,22 +45,20 @@ class LevelPooler(nn.Module):
             [torch.cat([torch.full_like(b[:, :1], i), b], dim=1) for i, b in enumerate(boxes)]
         )
         levels = assign_levels(rois[:, 1:], self.min_level, self.max_level, self.canonical_size)
-        channels = features[0].shape[1]
-        out = rois.new_zeros(
-            (rois.shape[0], channels, self.output_size, self.output_size),
-            dtype=features[0].dtype,
-        )
+        # every level pools its own boxes (none is skipped, so the traced graph has them all);
+        # the pooled rows come back in the boxes' order through the inverse permutation
+        order, pooled = [], []
         for level, (feature, scale) in enumerate(zip(features, self.scales, strict=True)):
             idx = torch.nonzero(levels == level).squeeze(1)
-            if idx.numel() == 0:
-                continue
-            pooled = roi_align(
-                feature,
-                rois[idx].to(feature.dtype),
-                output_size=self.output_size,
-                spatial_scale=scale,
-                sampling_ratio=self.sampling_ratio,
-                aligned=True,
+            order.append(idx)
+            pooled.append(
+                roi_align(
+                    feature,
+                    rois[idx].to(feature.dtype),
+                    output_size=self.output_size,
+                    spatial_scale=scale,
+                    sampling_ratio=self.sampling_ratio,
+                    aligned=True,
+                )
             )
-            out.index_copy_(0, idx, pooled.to(out.dtype))
-        return out
+        return torch.cat(pooled)[torch.argsort(torch.cat(order))]

@@ -2,6 +2,7 @@
 
     sorter-train --data DIR [--val DIR] --config CFG --out RUN_DIR [--resume] [--seed N]
     sorter-train --data DIR --val DIR --init MODEL [--minutes M] --out RUN_DIR   (fine-tune)
+    sorter-train export --format onnx MODEL.pt   (its network for ONNX Runtime, beside it)
 
 With ``--init`` and no ``--config`` (or a config without a ``[model]`` table) the network is the
 checkpoint's and the ``[train]`` settings are the shipped ``finetune`` config's; the class tower
@@ -45,6 +46,7 @@ EXAMPLES = """examples:
   sorter-train --data DIR [--val DIR] --config diffddet_small [--out RUN_DIR] [--resume]
   sorter-train --data DIR --val DIR --init MODEL [--minutes 20] --out RUN_DIR
   torchrun --nproc_per_node N -m sorter_gui.vision.diffddet.train_cli ...
+  sorter-train export --format onnx MODEL.pt   (the network for ONNX Runtime, beside MODEL)
 
 Fine-tuning (--init without --config): the network comes from MODEL, the [train] settings from
 the shipped "finetune" config, the parts from the data (parts MODEL knows keep their weights).
@@ -145,6 +147,11 @@ def with_train(cfg: RunConfig, **changes: object) -> RunConfig:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["export"]:
+        from sorter_gui.vision.diffddet.onnx_export import main as export_main
+
+        return export_main(argv[1:], f"{PROG} export")
     args = build_parser().parse_args(argv)
     try:
         cli_common.start_logging(args, PROG, logging.INFO)
