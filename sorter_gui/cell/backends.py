@@ -143,11 +143,16 @@ def make_detector(config: AppConfig) -> Detector:
     return detector_backend(config.detector.kind)(config)
 
 
+#: how the status bar names where a detector's network runs
+RUNTIME_NAMES = {"torch": "PyTorch", "onnxruntime": "ONNX Runtime"}
+
+
 def describe_detector(detector: Detector, config: AppConfig) -> tuple[str, str]:
     """The detector in use, short (for a status bar) and in full (for a tooltip)."""
     if detector.name == "diffddet":
         model = Path(model_file(config))
-        return f"DiffDDet {model.name}", f"DiffDDet from {model}"
+        on = RUNTIME_NAMES.get(detector.runtime, detector.runtime)
+        return f"DiffDDet {model.name} ({on})", f"DiffDDet from {model}, its network on {on}"
     if config.detector.kind == "diffddet":
         return (
             "classical (DiffDDet fallback)",

@@ -92,11 +92,13 @@ class Detection:
 class Detector(abc.ABC):
     """Finds parts in a BGR uint8 (H, W, 3) image.
 
-    ``part_names``: the parts ``Detection.category`` indexes, in class order.
+    ``part_names``: the parts ``Detection.category`` indexes, in class order. ``runtime``:
+    what runs its network ("torch", "onnxruntime"; "" for one without a network).
     """
 
     name: str = "detector"
     part_names: tuple[str, ...] = CATEGORIES
+    runtime: str = ""
 
     @property
     def catalogue(self) -> Catalogue:

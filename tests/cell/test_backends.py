@@ -218,9 +218,10 @@ def test_the_detector_in_use_is_named_with_its_model_file(tmp_path):
     good = _checkpoint(tmp_path / "good.pt", 0.93)
     weak = _checkpoint(tmp_path / "weak.pt", 0.08)
     used = AppConfig(detector=DetectorConfig(kind="diffddet", model=good, min_map50=0.5))
+    # no export beside it: eager PyTorch, and the status bar says so
     assert describe_detector(make_detector(used), used) == (
-        "DiffDDet good.pt",
-        f"DiffDDet from {good}",
+        "DiffDDet good.pt (PyTorch)",
+        f"DiffDDet from {good}, its network on PyTorch",
     )
     fallback = AppConfig(detector=DetectorConfig(kind="diffddet", model=weak, min_map50=0.5))
     short, full = describe_detector(make_detector(fallback), fallback)

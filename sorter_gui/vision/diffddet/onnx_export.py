@@ -197,6 +197,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "sorter-train export") -
         path = export_onnx(args.model)
     except (cli_common.UsageError, CheckpointError) as exc:
         return cli_common.fail(prog, exc)
+    except torch.onnx.OnnxExporterError as exc:
+        return cli_common.fail(prog, f"{exc} (pip install sorter-gui[export])")
     files = json.loads(read_text(path, "the export sidecar"))["files"]
     print(f"wrote {path} and {', '.join(files.values())}")
     return 0

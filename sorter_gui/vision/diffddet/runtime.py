@@ -76,6 +76,9 @@ class OrtNetwork:
         options.inter_op_num_threads = 1
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         options.log_severity_level = 3
+        # no busy-waiting between ops: the detector shares the CPU with the camera and the GUI
+        # (on the loaded 2-core machine spinning threads made a frame ~15 % slower)
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
 
         def session(name: str) -> Any:
             return ort.InferenceSession(
