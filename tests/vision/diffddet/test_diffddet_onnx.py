@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers import bar_image
 
 from sorter_gui import shipped
 from sorter_gui.vision.angle_refiner import AngleRefiner, RefinerConfig
@@ -22,8 +23,6 @@ from sorter_gui.vision.diffddet.export import export_checkpoint
 from sorter_gui.vision.diffddet.model import DiffDDet
 from sorter_gui.vision.diffddet.onnx_export import sidecar_path
 from sorter_gui.vision.diffddet.train_cli import main as train_main
-
-from helpers import bar_image
 
 pytest.importorskip("onnxruntime", reason="the fast extra (onnxruntime) is not installed")
 pytest.importorskip("onnx", reason="the export extra (onnx) is not installed")
