@@ -11,6 +11,15 @@ and beyond the paper the same scenes at 1280x1024, then parts at any angle at 64
         [--ablation "plain focal=runs/abl_focal/best.pt" ...] [--images 200]
         [--sets paper640,paper1280,any640,any169] [--latency-frames 50] [--threads 2]
         [--json OUT]
+    .venv/bin/python benchmarks/detector.py --breakdown [--latency-frames 20]
+    .venv/bin/python benchmarks/detector.py --runtimes [--sets paper640,paper1280,any640]
+
+``--breakdown``: the shipped model's per-frame time by stage (letterbox, backbone, head, box
+renewal and NMS, the refiner's crops and its network) at 640x512 and 1280x1024, 1 step, on
+eager PyTorch and, when its export is beside it (``sorter-train export --format onnx``), on
+ONNX Runtime, the frames interleaved so both paths see the same machine load.
+``--runtimes``: that, then cat x dir mAP50 and the angle error of both paths on the test sets,
+their differences, and the issue's targets for the exported path.
 
 Detections for mAP use a low score threshold (0.05) so that the whole precision-recall curve
 counts; the product runs at 0.5.
@@ -23,9 +32,11 @@ import os
 import platform
 import statistics
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from sorter_gui import shipped
@@ -34,7 +45,8 @@ from sorter_gui.sim.testset import TEST_SET_IMAGES, TEST_SET_SEED, make_test_set
 from sorter_gui.vision.classic import ClassicDetector
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.detection import Detection, Detector
-from sorter_gui.vision.diffddet import CheckpointError, load_detector
+from sorter_gui.vision.diffddet import CheckpointError, DiffDDetDetector, load_detector
+from sorter_gui.vision.diffddet.detector import STAGES
 from sorter_gui.vision.diffddet.validate import EVAL_SCORE_THRESHOLD, subset
 from sorter_gui.vision.evaluate import detect_dataset, evaluate, evaluate_report
 
@@ -197,6 +209,142 @@ def markdown(rows: list[dict], images: int, threads: int) -> str:
     return "\n".join(lines)
 
 
+def frames_of(dataset: CocoDataset, count: int) -> list[np.ndarray]:
+    return [dataset.read_image(e) for e in subset(dataset, count).images]
+
+
+def interleaved(
+    detectors: dict[str, DiffDDetDetector], frames: list[np.ndarray]
+) -> dict[str, dict[str, float]]:
+    """Per detector: p50 ms per ``detect`` and the median ms of each stage, each frame run on
+    every detector in turn (after two warm-up frames), so all see the same machine load."""
+    for det in detectors.values():
+        for frame in frames[:2]:
+            det.detect(frame)
+    seconds: dict[str, list[float]] = {k: [] for k in detectors}
+    stages: dict[str, list[dict[str, float]]] = {k: [] for k in detectors}
+    for frame in frames:
+        for name, det in detectors.items():
+            start = time.perf_counter()
+            det.detect(frame)
+            seconds[name].append(time.perf_counter() - start)
+            stages[name].append(det.last_timings)
+    out = {}
+    for name in detectors:
+        row = {s: 1000 * statistics.median(t[s] for t in stages[name]) for s in STAGES}
+        row["p50"] = 1000 * statistics.median(seconds[name])
+        out[name] = row
+    return out
+
+
+def runtime_detectors(path: Path, threshold: float) -> dict[str, DiffDDetDetector]:
+    out = {"torch": load_detector(path, steps=1, score_threshold=threshold, runtime="torch")}
+    fast = load_detector(path, steps=1, score_threshold=threshold)
+    if fast.runtime != "torch":
+        out[fast.runtime] = fast
+    else:
+        print(f"benchmarks/detector.py: {path} has no usable export: eager only", file=sys.stderr)
+    return out
+
+
+def breakdown_markdown(by_size: dict[str, dict[str, dict[str, float]]]) -> str:
+    cols = [(size, rt) for size, rows in by_size.items() for rt in rows]
+    lines = [
+        "| stage | " + " | ".join(f"{rt} {size} ms" for size, rt in cols) + " |",
+        "|---|" + "---:|" * len(cols),
+    ]
+    for stage in (*STAGES, "p50"):
+        label = "total (p50 of detect)" if stage == "p50" else stage
+        cells = " | ".join(f"{by_size[size][rt][stage]:.1f}" for size, rt in cols)
+        lines.append(f"| {label} | {cells} |")
+    for size, rows in by_size.items():
+        if "torch" in rows and len(rows) > 1:
+            for rt, r in rows.items():
+                if rt != "torch":
+                    lines.append(
+                        f"\n{size}: {rt} {rows['torch']['p50'] / r['p50']:.2f}x faster than eager"
+                    )
+    return "\n".join(lines)
+
+
+def angle_mean(dataset: CocoDataset, found: dict[int, list[Detection]]) -> float | None:
+    errors = evaluate_report(dataset, found).angle_errors
+    return float(np.mean(errors)) if len(errors) else None
+
+
+def compare_runtimes(
+    path: Path, sets: dict[str, CocoDataset], frames: int, accuracy: bool
+) -> dict[str, Any]:
+    """The breakdown at both frame sizes (at the product's score threshold, 0.5: the refiner
+    reads as many crops as it does in the cell) and, with ``accuracy``, both paths on every
+    set (at the evaluation threshold)."""
+    detectors = runtime_detectors(path, 0.5)
+    by_size = {
+        f"{TEST_SETS[n][1]}x{TEST_SETS[n][2]}": interleaved(detectors, frames_of(sets[n], frames))
+        for n in ("paper640", "paper1280")
+    }
+    print(breakdown_markdown(by_size))
+    print(f"\n(load average {os.getloadavg()[0]:.2f} after the latency runs)")
+    result: dict[str, Any] = {"latency": by_size, "accuracy": {}}
+    if not accuracy:
+        return result
+    lines = [
+        "| runtime | test set | mAP50 cat x dir | angle median ° | angle p95 ° | angle mean ° |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for rt, det in runtime_detectors(path, EVAL_SCORE_THRESHOLD).items():
+        for name, dataset in sets.items():
+            metrics, _, found = score(det, dataset)
+            a = metrics.get("angle") or {}
+            entry = {
+                "map50": metrics["category_direction"]["map50"],
+                "angle_median": a.get("median_deg"),
+                "angle_p95": a.get("p95_deg"),
+                "angle_mean": angle_mean(dataset, found),
+            }
+            result["accuracy"].setdefault(rt, {})[name] = entry
+            lines.append(
+                f"| {rt} | {TEST_SETS[name][3]} | {pct(entry['map50'])} | "
+                + " | ".join(
+                    "n/a" if entry[k] is None else f"{entry[k]:.2f}"
+                    for k in ("angle_median", "angle_p95", "angle_mean")
+                )
+                + " |"
+            )
+    print("\n" + "\n".join(lines))
+    print("\n" + "\n".join(runtime_targets(result)))
+    return result
+
+
+def runtime_targets(result: dict[str, Any]) -> list[str]:
+    """The issue's targets for the exported path against eager, met or not."""
+    lat, acc = result["latency"], result["accuracy"]
+    fast = next((rt for rt in acc if rt != "torch"), None)
+    if fast is None:
+        return ["- no exported path to compare"]
+
+    def check(label: str, value: float, ok: bool) -> str:
+        return f"- {label}: {value:.2f} ({'met' if ok else 'not met'})"
+
+    small, large = lat["640x512"], lat["1280x1024"]
+    out = [
+        check("p50 ms at 640x512 <= 60", small[fast]["p50"], small[fast]["p50"] <= 60),
+        check("speed-up at 640x512 >= 2.8x", r := small["torch"]["p50"] / small[fast]["p50"],
+              r >= 2.8),
+        check("speed-up at 1280x1024 >= 2.5x", r := large["torch"]["p50"] / large[fast]["p50"],
+              r >= 2.5),
+    ]  # fmt: skip
+    for name, eager in acc["torch"].items():
+        other = acc[fast][name]
+        d = 100 * abs(other["map50"] - eager["map50"])
+        out.append(check(f"|delta mAP50| points on {name} <= 0.3", d, d <= 0.3))
+        for key in ("angle_median", "angle_mean"):
+            if eager[key] is not None and other[key] is not None:
+                d = abs(other[key] - eager[key])
+                out.append(check(f"|delta {key}| ° on {name} <= 0.2", d, d <= 0.2))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="the shipped DiffDDet")
@@ -219,8 +367,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-classic", action="store_true")
     ap.add_argument("--four-step-map", action="store_true", help="4-step mAP too (shipped model)")
     ap.add_argument("--json", type=Path, help="also write the figures as JSON")
+    ap.add_argument("--breakdown", action="store_true", help="per-stage times, eager and export")
+    ap.add_argument("--runtimes", action="store_true", help="eager against export: speed, mAP")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.breakdown or args.runtimes:
+        if args.sets == ",".join(TEST_SETS):
+            args.sets = "paper640,paper1280,any640"
+        args.sets = ",".join(dict.fromkeys(["paper1280", *args.sets.split(",")]))
     wanted = [n.strip() for n in args.sets.split(",") if n.strip()]
     unknown = [n for n in wanted if n not in TEST_SETS]
     if unknown:
@@ -232,6 +386,12 @@ def main(argv: list[str] | None = None) -> int:
         out_dir = testset_dir(args.images, TEST_SET_SEED, w, h, args.cache, angles=angles)
         sets[name] = make_test_set(out_dir, images=args.images, width=w, height=h, angles=angles)
     dataset = sets["paper640"]
+    if args.breakdown or args.runtimes:
+        print(f"torch threads {args.threads}; load average {os.getloadavg()[0]:.2f}; 1 step\n")
+        result = compare_runtimes(args.model, sets, args.latency_frames, args.runtimes)
+        if args.json:
+            atomic_write_json(args.json, result)
+        return 0
     models: list[tuple[str, Path]] = [(args.name, args.model)]
     for item in args.ablation:
         name, sep, path = item.partition("=")
