@@ -5,10 +5,11 @@ Three graphs, each taking what the numpy/PyTorch code around it hands over:
 - ``NAME.backbone.onnx``: the letterboxed frame as it is, uint8 BGR (B, H, W, 3) at the
   network input size (the float conversion, layout change and normalisation are in the graph)
   → FPN features p2..p5.
-- ``NAME.head.onnx``: the features of one image, the proposals (1, N, 4) xyxy px and the time
-  step (1,) → the last stage's class logits, boxes, direction logits and angle vectors. The
-  proposals carry the noise, so the proposal count, the step count and the noise are all the
-  caller's (``DiffDDet.sample``): box renewal, the DDIM step, ensembling and NMS stay in PyTorch.
+- ``NAME.head.onnx``: the features of one image, the proposals (1, N, 4) xyxy px (N the
+  model's ``num_proposals``, fixed in the graph) and the time step (1,) → the last stage's
+  class logits, boxes, direction logits and angle vectors. The proposals carry the noise, so
+  the noise and the step count are the caller's (``DiffDDet.sample``): box renewal, the DDIM
+  step, ensembling and NMS stay in PyTorch.
 - ``NAME.refiner.onnx`` (when the checkpoint carries an angle refiner): its turned crops,
   uint8 BGR (N, S, S, 3) → residual angle vectors (N, 2). The crops are cut in numpy (OpenCV).
 
@@ -154,7 +155,7 @@ def export_onnx(checkpoint: str | Path) -> Path:
         src.with_name(files["head"]),
         [*FEATURES, "boxes", "t"],
         [f"out_{o}" for o in outputs],  # "out_": an output may not share an input's name
-        {"boxes": {1: "proposals"}, **{f"out_{o}": {1: "proposals"} for o in outputs}},
+        {},  # the proposal count is fixed: attention's reshapes are traced with it
     )
     if refiner is not None:
         files["refiner"] = f"{stem}.refiner.onnx"
@@ -175,6 +176,7 @@ def export_onnx(checkpoint: str | Path) -> Path:
         "opset": OPSET,
         "files": files,
         "head_outputs": outputs,
+        "num_proposals": n,
         "model_config": cfg.model_dump(mode="json"),
         "catalogue": catalogue_of(payload, src).to_dict(),
         "torch": torch.__version__,

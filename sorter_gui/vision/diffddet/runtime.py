@@ -89,6 +89,7 @@ class OrtNetwork:
         self._head = session("head")
         self._refiner = session("refiner") if "refiner" in sidecar["files"] else None
         self._outputs = list(sidecar["head_outputs"])
+        self.num_proposals = int(sidecar["num_proposals"])
 
     @property
     def has_refiner(self) -> bool:
@@ -99,6 +100,10 @@ class OrtNetwork:
         return [torch.from_numpy(f) for f in out]
 
     def head(self, feats: list[torch.Tensor], boxes: torch.Tensor, t: torch.Tensor) -> StageOutput:
+        if boxes.shape[1] != self.num_proposals:
+            raise ValueError(
+                f"the exported head takes {self.num_proposals} proposals, got {boxes.shape[1]}"
+            )
         feed = {name: f.numpy() for name, f in zip(FEATURES, feats, strict=True)}
         feed["boxes"] = boxes.float().numpy()
         feed["t"] = t.to(torch.int64).numpy()
@@ -166,6 +171,8 @@ def choose_network(
         sidecar, why = exported_sidecar(checkpoint)
     if sidecar is not None and (refiner is not None) != ("refiner" in sidecar["files"]):
         sidecar, why = None, "the export and the checkpoint disagree on the angle refiner"
+    if sidecar is not None and sidecar.get("num_proposals") != model.cfg.num_proposals:
+        sidecar, why = None, "the export was made for another proposal count"
     if sidecar is None:
         if runtime == ONNXRUNTIME:
             raise ValueError(f"runtime onnxruntime for {checkpoint}: {why}")
