@@ -122,7 +122,10 @@ class OrtNetwork:
 
 
 def onnxruntime_installed() -> bool:
-    return importlib.util.find_spec("onnxruntime") is not None
+    try:
+        return importlib.util.find_spec("onnxruntime") is not None
+    except ValueError:  # a module entry without a spec (one blocked on purpose)
+        return False
 
 
 def exported_sidecar(checkpoint: str | Path) -> tuple[dict[str, Any] | None, str]:
