@@ -43,7 +43,7 @@ def secret_file() -> Path:
     return paths.config_dir() / "engineer.json"
 
 
-def _derive(secret: str, salt: bytes, n: int, r: int, p: int) -> bytes:
+def derive_secret(secret: str, salt: bytes, n: int, r: int, p: int) -> bytes:
     return hashlib.scrypt(secret.encode("utf-8"), salt=salt, n=n, r=r, p=p, dklen=32)
 
 
@@ -75,7 +75,7 @@ class EngineerSecret:
             "r": _R,
             "p": _P,
             "salt": salt.hex(),
-            "hash": _derive(secret, salt, _N, _R, _P).hex(),
+            "hash": derive_secret(secret, salt, _N, _R, _P).hex(),
         }
         atomic_write_text(self.path, json.dumps(record, indent=2) + "\n", mode=0o600)
 
@@ -109,7 +109,7 @@ class EngineerSecret:
                 f"too many wrong tries: wait {self._locked_until - now:.0f} s and try again"
             )
         salt, digest, n, r, p = self._record()
-        ok = hmac.compare_digest(_derive(secret, salt, n, r, p), digest)
+        ok = hmac.compare_digest(derive_secret(secret, salt, n, r, p), digest)
         if ok:
             self._failures = 0
             return True

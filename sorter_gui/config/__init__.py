@@ -36,6 +36,7 @@ from sorter_gui.config.loading import (
     parse_model,
     save_toml,
 )
+from sorter_gui.config.opcua import OpcuaConfig
 from sorter_gui.config.parts import (
     COLOUR_EXPECTED,
     REJECT_BIN,
@@ -61,6 +62,7 @@ __all__ = [
     "ConfigError",
     "DetectorConfig",
     "JobConfig",
+    "OpcuaConfig",
     "PartConfig",
     "PlannerConfig",
     "SimConfig",

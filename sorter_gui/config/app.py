@@ -16,6 +16,7 @@ from sorter_gui.config.loading import (
     field_error,
     load_toml,
 )
+from sorter_gui.config.opcua import OpcuaConfig
 from sorter_gui.config.parts import REJECT_BIN, BinConfig, BinRef, PartConfig
 from sorter_gui.domain.catalogue import PART_NAME_RULE, is_part_name, part_name_key
 from sorter_gui.domain.part_rules import PartRule, default_rule
@@ -91,6 +92,7 @@ class AppConfig(StrictModel):
     bins: dict[str, BinConfig] = Field(default_factory=dict)
     sim: SimConfig = SimConfig()
     job: JobConfig = JobConfig()
+    opcua: OpcuaConfig = OpcuaConfig()
     parts: dict[str, PartConfig] = Field(default_factory=dict)
 
     @model_validator(mode="after")
@@ -249,5 +251,12 @@ def resolve_paths(config: AppConfig, base: Path) -> AppConfig:
                 update={"file": fix(config.calibration.file)}
             ),
             "job": config.job.model_copy(update={"records": fix(config.job.records)}),
+            "opcua": config.opcua.model_copy(
+                update={
+                    "users": fix(config.opcua.users),
+                    "recipes": fix(config.opcua.recipes),
+                    "pki": fix(config.opcua.pki),
+                }
+            ),
         }
     )
