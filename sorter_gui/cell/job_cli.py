@@ -133,6 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
     p.add_argument("--no-records", action="store_true", help="do not write the job database")
     p.add_argument(
+        "--serve",
+        action="store_true",
+        help="wait for the line's commands over OPC UA ([opcua] endpoint; needs the [line] extra)",
+    )
+    p.add_argument(
         "--resume",
         nargs="?",
         type=int,
@@ -334,6 +339,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{PROG}: config {source.describe()}; records {where}; log file {log_file}",
             file=sys.stderr,
         )
+        if args.serve:
+            # deferred: asyncua takes about a second to import, and only --serve needs it
+            from sorter_gui.cell.opcua_serve import OpcuaError, serve
+
+            try:
+                return serve(parts, records)
+            except OpcuaError as exc:
+                raise ConfigError(str(exc)) from None
         progress = Progress(sys.stderr if args.json else sys.stdout)
         summary = run_job(parts, records, progress, resume)
     except (ConfigError, CameraError, ArmError, OSError, KeyError) as exc:

@@ -19,7 +19,9 @@ log = logging.getLogger(__name__)
 V = ua.VariantType
 
 # the session's user of the request being served (set by the ruleset, read by the method)
-current_user: contextvars.ContextVar[User | None] = contextvars.ContextVar("opcua_user", default=None)
+current_user: contextvars.ContextVar[User | None] = contextvars.ContextVar(
+    "opcua_user", default=None
+)
 
 _READ_ONLY_DENIED = {
     ua.NodeId(i)
@@ -48,8 +50,10 @@ class CellRuleset(PermissionRuleset):
 
 
 def _request_name(action: ua.NodeId) -> str:
-    return "write" if action.Identifier == ua.ObjectIds.WriteRequest_Encoding_DefaultBinary else (
-        "changing the address space"
+    return (
+        "write"
+        if action.Identifier == ua.ObjectIds.WriteRequest_Encoding_DefaultBinary
+        else ("changing the address space")
     )
 
 
@@ -73,15 +77,24 @@ def _between(lo: int, hi: int) -> Check:
 
 
 def _recipe_name(v: str) -> str | None:
-    return None if 0 < len(v) <= 64 else f"expected a recipe name of 1 to 64 characters (got {len(v)})"
+    return (
+        None if 0 < len(v) <= 64 else f"expected a recipe name of 1 to 64 characters (got {len(v)})"
+    )
 
 
 ARGUMENTS: dict[Command, tuple[tuple[str, V, str, Check], ...]] = {
     Command.START: (
-        ("ResumeJob", V.Int32, "0: a new job; N: continue unfinished job N", _between(0, 2**31 - 1)),
+        (
+            "ResumeJob",
+            V.Int32,
+            "0: a new job; N: continue unfinished job N",
+            _between(0, 2**31 - 1),
+        ),
         ("MaxRetries", V.Int32, "-1: the config's; 0..10: retry rounds", _between(-1, 10)),
     ),
-    Command.SELECT_RECIPE: (("Name", V.String, "the recipe (NAME.toml in the recipes folder)", _recipe_name),),
+    Command.SELECT_RECIPE: (
+        ("Name", V.String, "the recipe (NAME.toml in the recipes folder)", _recipe_name),
+    ),
 }
 DESCRIPTIONS = {
     Command.START: "Start a sorting job (Remote mode, operator or engineer)",
@@ -94,7 +107,9 @@ DESCRIPTIONS = {
 }
 
 
-def _result(status: int, text: str, n_inputs: int = 0, bad: int | None = None) -> ua.CallMethodResult:
+def _result(
+    status: int, text: str, n_inputs: int = 0, bad: int | None = None
+) -> ua.CallMethodResult:
     res = ua.CallMethodResult()
     res.StatusCode = ua.StatusCode(status)
     res.OutputArguments = [ua.Variant(text, V.String)]
@@ -104,20 +119,33 @@ def _result(status: int, text: str, n_inputs: int = 0, bad: int | None = None) -
     return res
 
 
-def check_arguments(command: Command, args: tuple[Any, ...]) -> tuple[list[Any], ua.CallMethodResult | None]:
+def check_arguments(
+    command: Command, args: tuple[Any, ...]
+) -> tuple[list[Any], ua.CallMethodResult | None]:
     spec = ARGUMENTS.get(command, ())
     if len(args) != len(spec):
-        status = ua.StatusCodes.BadArgumentsMissing if len(args) < len(spec) else ua.StatusCodes.BadTooManyArguments
+        status = (
+            ua.StatusCodes.BadArgumentsMissing
+            if len(args) < len(spec)
+            else ua.StatusCodes.BadTooManyArguments
+        )
         names = ", ".join(f"{n} ({t.name})" for n, t, _d, _c in spec) or "none"
         return [], _result(status, f"{command}: expected the arguments {names}", len(args))
     values = []
     for i, ((name, vtype, _d, check), arg) in enumerate(zip(spec, args, strict=True)):
         if not isinstance(arg, ua.Variant) or arg.VariantType is not vtype or arg.is_array:
             got = arg.VariantType.name if isinstance(arg, ua.Variant) else type(arg).__name__
-            return [], _result(ua.StatusCodes.BadTypeMismatch, f"{command}: {name} must be {vtype.name} (got {got})", len(args), i)
+            return [], _result(
+                ua.StatusCodes.BadTypeMismatch,
+                f"{command}: {name} must be {vtype.name} (got {got})",
+                len(args),
+                i,
+            )
         problem = check(arg.Value)
         if problem is not None:
-            return [], _result(ua.StatusCodes.BadOutOfRange, f"{command}: {name}: {problem}", len(args), i)
+            return [], _result(
+                ua.StatusCodes.BadOutOfRange, f"{command}: {name}: {problem}", len(args), i
+            )
         values.append(arg.Value)
     return values, None
 
@@ -149,7 +177,9 @@ def method_handler(cell: RemoteCell, command: Command, roles: dict[str, RemoteRo
             # in a worker thread: the window's cell answers from the GUI thread
             text = await asyncio.to_thread(run_command, cell, command, values, caller)
         except Refused as exc:
-            status = ua.StatusCodes.BadUserAccessDenied if exc.access else ua.StatusCodes.BadInvalidState
+            status = (
+                ua.StatusCodes.BadUserAccessDenied if exc.access else ua.StatusCodes.BadInvalidState
+            )
             log.warning("OPC UA %s by %s refused: %s", command, caller, exc)
             return _result(status, str(exc), len(args))
         log.info("OPC UA %s by %s: %s", command, caller, text)
@@ -158,7 +188,9 @@ def method_handler(cell: RemoteCell, command: Command, roles: dict[str, RemoteRo
     return handler
 
 
-async def add_methods(cell_node: Any, ns: int, cell: RemoteCell, roles: dict[str, RemoteRole]) -> None:
+async def add_methods(
+    cell_node: Any, ns: int, cell: RemoteCell, roles: dict[str, RemoteRole]
+) -> None:
     for command in Command:
         inputs = []
         for name, vtype, description, _check in ARGUMENTS.get(command, ()):

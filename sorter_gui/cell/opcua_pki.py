@@ -36,10 +36,12 @@ async def setup_security(server: Server, config: OpcuaConfig, pki: Path | None) 
     if config.anonymous == "read":
         tokens.append(ua.AnonymousIdentityToken)
     server.set_identity_tokens(tokens)
-    server.set_security_policy([POLICIES[m] for m in config.security], permission_ruleset=CellRuleset())
+    server.set_security_policy(
+        [POLICIES[m] for m in config.security], permission_ruleset=CellRuleset()
+    )
     await server.set_application_uri(APP_URI)
     if all(m == "None" for m in config.security):
-        log.warning("OPC UA: only the unsigned, unencrypted endpoint (opcua.security = [\"None\"])")
+        log.warning('OPC UA: only the unsigned, unencrypted endpoint (opcua.security = ["None"])')
         return
     folder = pki_dir(pki)
     trusted = folder / "trusted"

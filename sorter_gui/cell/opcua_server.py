@@ -20,7 +20,7 @@ from asyncua import Server, ua
 from asyncua.crypto.permission_rules import User, UserRole
 
 from sorter_gui.cell.job_events import JobCounts, PickOutcome
-from sorter_gui.cell.opcua_methods import CellRuleset, add_methods
+from sorter_gui.cell.opcua_methods import add_methods
 from sorter_gui.cell.opcua_pki import setup_security
 from sorter_gui.cell.opcua_space import Space, build_space, detections_json
 from sorter_gui.cell.opcua_users import LoginGate, UsersFile
@@ -46,7 +46,13 @@ class CellUsers:
         self.anonymous = anonymous
         self.roles: dict[str, RemoteRole] = {}
 
-    def get_user(self, iserver: Any, username: str | None = None, password: str | None = None, certificate: Any = None) -> User | None:
+    def get_user(
+        self,
+        iserver: Any,
+        username: str | None = None,
+        password: str | None = None,
+        certificate: Any = None,
+    ) -> User | None:
         if not username:
             if self.anonymous == "refuse":
                 log.warning("OPC UA: an anonymous session refused (opcua.anonymous = refuse)")
@@ -60,7 +66,13 @@ class CellUsers:
 
 
 class OpcuaServer:
-    def __init__(self, config: OpcuaConfig, cell: RemoteCell, users: UsersFile | None = None, pki: Path | None = None) -> None:
+    def __init__(
+        self,
+        config: OpcuaConfig,
+        cell: RemoteCell,
+        users: UsersFile | None = None,
+        pki: Path | None = None,
+    ) -> None:
         self.config = config
         self.cell = cell
         self.users = CellUsers(LoginGate(users or UsersFile(config.users)), config.anonymous)
@@ -84,10 +96,14 @@ class OpcuaServer:
         """Serve until :meth:`stop`; :class:`OpcuaError` when it cannot (e.g. a taken port)."""
         ready: dict[str, Any] = {}
         started = threading.Event()
-        self._thread = threading.Thread(target=self._main, args=(ready, started), name="opcua", daemon=True)
+        self._thread = threading.Thread(
+            target=self._main, args=(ready, started), name="opcua", daemon=True
+        )
         self._thread.start()
         if not started.wait(timeout_s):
-            raise OpcuaError(f"opcua.endpoint {self.endpoint}: the server did not start within {timeout_s:.0f} s")
+            raise OpcuaError(
+                f"opcua.endpoint {self.endpoint}: the server did not start within {timeout_s:.0f} s"
+            )
         if "error" in ready:
             self._thread.join(5.0)
             self._thread = None
@@ -101,7 +117,12 @@ class OpcuaServer:
 
     def stop(self) -> None:
         feed = self.cell.tracker.feed
-        for sig, slot in ((feed.state_changed, self._on_state), (feed.mode_changed, self._on_mode), (feed.job_started, self._on_job), (feed.recipe_changed, self._on_recipe)):
+        for sig, slot in (
+            (feed.state_changed, self._on_state),
+            (feed.mode_changed, self._on_mode),
+            (feed.job_started, self._on_job),
+            (feed.recipe_changed, self._on_recipe),
+        ):
             sig.disconnect(slot)
         self._unbind_job()
         if self._loop is not None and self._stopping is not None:
@@ -137,7 +158,11 @@ class OpcuaServer:
             space.ns,
             "JobFinishedEventType",
             ua.ObjectIds.BaseEventType,
-            [("JobId", ua.VariantType.Int32), ("State", ua.VariantType.String), ("Summary", ua.VariantType.String)],
+            [
+                ("JobId", ua.VariantType.Int32),
+                ("State", ua.VariantType.String),
+                ("Summary", ua.VariantType.String),
+            ],
         )
         self._finished_event = await server.get_event_generator(etype, space.cell)
         self._space = space
@@ -146,8 +171,14 @@ class OpcuaServer:
             await server.start()
         except OSError as exc:
             url = urlparse(self.endpoint)
-            why = "is taken (another program listens there)" if exc.errno in (98, 48, 10048) else f"cannot be used: {exc.strerror or exc}"
-            ready["error"] = f"opcua.endpoint {self.endpoint}: port {url.port} on {url.hostname} {why}"
+            why = (
+                "is taken (another program listens there)"
+                if exc.errno in (98, 48, 10048)
+                else f"cannot be used: {exc.strerror or exc}"
+            )
+            ready["error"] = (
+                f"opcua.endpoint {self.endpoint}: port {url.port} on {url.hostname} {why}"
+            )
             started.set()
             return
         started.set()
@@ -235,7 +266,13 @@ class OpcuaServer:
         if job is None:
             return
         events = job.events
-        for sig, slot in ((events.state_changed, self._on_job_state), (events.counts_changed, self._on_counts), (events.pick_changed, self._on_pick), (events.detected, self._on_detected), (events.finished, self._on_finished)):
+        for sig, slot in (
+            (events.state_changed, self._on_job_state),
+            (events.counts_changed, self._on_counts),
+            (events.pick_changed, self._on_pick),
+            (events.detected, self._on_detected),
+            (events.finished, self._on_finished),
+        ):
             sig.disconnect(slot)
 
     def _on_job_state(self, state: Any, reason: str) -> None:
@@ -269,7 +306,11 @@ class OpcuaServer:
         self._values(*pairs)
 
     def _on_detected(self, round: int, frame: Any, tasks: tuple[Any, ...]) -> None:
-        self._values(("Detections/Round", round), ("Detections/Count", len(tasks)), ("Detections/Results", detections_json(tasks)))
+        self._values(
+            ("Detections/Round", round),
+            ("Detections/Count", len(tasks)),
+            ("Detections/Results", detections_json(tasks)),
+        )
 
     def _on_finished(self, summary: dict[str, Any]) -> None:
         job = self._job

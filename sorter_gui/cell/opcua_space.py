@@ -39,7 +39,13 @@ UNITS = {
 
 # (path, type, initial value, unit, description): the variables, by their path under Cell
 VARIABLES: tuple[tuple[str, V, Any, str | None, str], ...] = (
-    ("State/CurrentState", V.String, str(CellState.IDLE), None, "Idle, Running, Paused, Stopped, Faulted, Interrupted"),
+    (
+        "State/CurrentState",
+        V.String,
+        str(CellState.IDLE),
+        None,
+        "Idle, Running, Paused, Stopped, Faulted, Interrupted",
+    ),
     ("State/CurrentStateNumber", V.UInt32, 0, None, "the state's index in State/States"),
     ("State/Reason", V.String, "", None, "why the cell is in this state"),
     ("State/States", V.String, [str(s) for s in CELL_STATES], None, "the states, by number"),
@@ -119,7 +125,9 @@ class Space:
 
 async def build_space(server: Server) -> Space:
     ns = await server.register_namespace(NAMESPACE)
-    cell = await server.nodes.objects.add_object(ua.NodeId("Cell", ns), ua.QualifiedName("Cell", ns))
+    cell = await server.nodes.objects.add_object(
+        ua.NodeId("Cell", ns), ua.QualifiedName("Cell", ns)
+    )
     space = Space(server, ns, cell)
     folders: dict[str, Node] = {"": cell}
     for path, vtype, value, unit, description in VARIABLES:

@@ -119,7 +119,9 @@ class UsersFile:
     def remove(self, name: str) -> None:
         users = self.load()
         if name not in users:
-            raise UsersError(f"no user {name!r} in {self.path} (users: {', '.join(users) or 'none'})")
+            raise UsersError(
+                f"no user {name!r} in {self.path} (users: {', '.join(users) or 'none'})"
+            )
         del users[name]
         self._save(users)
 
@@ -165,5 +167,10 @@ class LoginGate:
         with self._lock:
             self._fail(f"of {name!r}", now, MAX_FAILURES)
             self._fail("of every user", now, 4 * MAX_FAILURES)
-        log.warning("OPC UA login of %r failed (%s) %s", name, "wrong password" if record else "no such user", peer)
+        log.warning(
+            "OPC UA login of %r failed (%s) %s",
+            name,
+            "wrong password" if record else "no such user",
+            peer,
+        )
         return None

@@ -49,9 +49,7 @@ class OpcuaConfig(StrictModel):
         except ValueError:
             port = None
         if url.scheme != "opc.tcp" or not url.hostname or port is None or not 0 < port < 65536:
-            raise ValueError(
-                "expected opc.tcp://HOST:PORT/PATH with a port 1..65535"
-            )
+            raise ValueError("expected opc.tcp://HOST:PORT/PATH with a port 1..65535")
         return value
 
     @field_validator("security")

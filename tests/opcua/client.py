@@ -42,7 +42,11 @@ class Cell:
         return result.StatusCode, text
 
     async def start(self, resume: int = 0, retries: int = -1) -> tuple[ua.StatusCode, str]:
-        return await self.call("Start", ua.Variant(resume, ua.VariantType.Int32), ua.Variant(retries, ua.VariantType.Int32))
+        return await self.call(
+            "Start",
+            ua.Variant(resume, ua.VariantType.Int32),
+            ua.Variant(retries, ua.VariantType.Int32),
+        )
 
     async def wait_for(self, path: str, want: Any, timeout_s: float = 60.0) -> Any:
         """Poll ``path`` until it reads ``want`` (or ``want(value)`` is true)."""
@@ -50,10 +54,12 @@ class Cell:
         deadline = loop.time() + timeout_s
         while True:
             value = await self.read(path)
-            if (want(value) if callable(want) else value == want):
+            if want(value) if callable(want) else value == want:
                 return value
             if loop.time() > deadline:
-                raise AssertionError(f"timed out waiting for {path} (last {value!r}, wanted {want!r})")
+                raise AssertionError(
+                    f"timed out waiting for {path} (last {value!r}, wanted {want!r})"
+                )
             await asyncio.sleep(0.01)
 
 

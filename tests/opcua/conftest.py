@@ -34,7 +34,11 @@ def no_leaks():
     yield
     deadline = time.monotonic() + 5.0
     while True:
-        extra = [t for t in threading.enumerate() if t not in before and t.is_alive() and not isinstance(t, threading._DummyThread)]
+        extra = [
+            t
+            for t in threading.enumerate()
+            if t not in before and t.is_alive() and not isinstance(t, threading._DummyThread)
+        ]
         if not extra or time.monotonic() > deadline:
             break
         time.sleep(0.02)  # only while stopped threads wind down

@@ -38,7 +38,9 @@ def test_a_viewer_and_an_anonymous_session_cannot_start(server, cell):
         async with connect(server.endpoint, "mes", PASSWORDS["mes"]) as c:
             status, text = await c.start()
             assert status.value == DENIED and "no right" in text
-            assert (await c.call("SelectRecipe", ua.Variant("a", ua.VariantType.String)))[0].value == DENIED
+            assert (await c.call("SelectRecipe", ua.Variant("a", ua.VariantType.String)))[
+                0
+            ].value == DENIED
             assert (await c.call("EmergencyStop"))[0].is_good()  # always accepted
             assert (await c.read("State/CurrentState")) == "Faulted"
         async with connect(server.endpoint) as c:
@@ -46,7 +48,9 @@ def test_a_viewer_and_an_anonymous_session_cannot_start(server, cell):
             assert (await c.call("ResetFault"))[0].value == DENIED
             assert await c.read("Arm/EmergencyStop") in (True, False)  # reading is fine
             with pytest.raises(BadUserAccessDenied):
-                await c.node("State/Reason").write_value(ua.Variant("hacked", ua.VariantType.String))
+                await c.node("State/Reason").write_value(
+                    ua.Variant("hacked", ua.VariantType.String)
+                )
             assert await c.read("State/Reason") != "hacked"
 
     asyncio.run(scenario())
@@ -58,7 +62,9 @@ def test_bad_arguments_get_a_bad_status_and_change_nothing(server, cell):
 
     async def scenario():
         async with connect(server.endpoint, "eng", PASSWORDS["eng"]) as c:
-            status, text = await c.call("Start", ua.Variant("1", ua.VariantType.String), ua.Variant(0, ua.VariantType.Int32))
+            status, text = await c.call(
+                "Start", ua.Variant("1", ua.VariantType.String), ua.Variant(0, ua.VariantType.Int32)
+            )
             assert status.value == ua.StatusCodes.BadTypeMismatch and "ResumeJob" in text
             status, text = await c.start(retries=99)
             assert status.value == ua.StatusCodes.BadOutOfRange and "MaxRetries" in text
@@ -68,7 +74,9 @@ def test_bad_arguments_get_a_bad_status_and_change_nothing(server, cell):
             assert status.value == ua.StatusCodes.BadArgumentsMissing
             status, text = await c.start(resume=12345)
             assert status.value == ua.StatusCodes.BadInvalidState and "no job 12345" in text
-            status, text = await c.call("SelectRecipe", ua.Variant("../etc/passwd", ua.VariantType.String))
+            status, text = await c.call(
+                "SelectRecipe", ua.Variant("../etc/passwd", ua.VariantType.String)
+            )
             assert status.value == ua.StatusCodes.BadInvalidState and "not a recipe name" in text
             assert await c.read("State/CurrentState") == "Idle"
 

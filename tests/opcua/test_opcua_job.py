@@ -17,8 +17,20 @@ def test_browse_read_and_a_whole_job(server, cell):
 
     async def scenario():
         async with connect(server.endpoint, "plc", PASSWORDS["plc"]) as c:
-            children = {(await n.read_browse_name()).Name for n in await c.client.get_node(ua.NodeId("Cell", c.ns)).get_children()}
-            assert {"State", "Job", "Arm", "Camera", "Detector", "Catalogue", "Start", "EmergencyStop"} <= children
+            children = {
+                (await n.read_browse_name()).Name
+                for n in await c.client.get_node(ua.NodeId("Cell", c.ns)).get_children()
+            }
+            assert {
+                "State",
+                "Job",
+                "Arm",
+                "Camera",
+                "Detector",
+                "Catalogue",
+                "Start",
+                "EmergencyStop",
+            } <= children
             assert await c.read("State/CurrentState") == "Idle"
             assert await c.read("ControlMode") == "Remote"
             assert set(await c.read("Catalogue")) == {"stabilivolt", "drcode", "inductance"}
