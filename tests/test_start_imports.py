@@ -20,7 +20,8 @@ def test_the_window_and_the_cell_import_without_torch() -> None:
     probe = (
         "import importlib, sys\n"
         f"for name in {GUI_START!r}: importlib.import_module(name)\n"
-        "print(sorted(m for m in ('torch', 'torchvision', 'pypylon', 'asyncua') if m in sys.modules))\n"
+        "heavy = ('torch', 'torchvision', 'pypylon', 'asyncua')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", probe],

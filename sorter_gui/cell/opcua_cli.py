@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from sorter_gui import cli_common
 from sorter_gui.cell.opcua_users import UsersError, UsersFile, users_file
 from sorter_gui.cell.remote import RemoteRole
 
@@ -15,19 +16,23 @@ PROG = "sorter-opcua"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="The OPC UA server's users and roles.")
+    p = cli_common.make_parser(
+        PROG,
+        "The OPC UA server's users and their roles (viewer: reads, Stop, EmergencyStop; "
+        "operator: also Start, Pause, Resume, ResetFault; engineer: also SelectRecipe).",
+        epilog=f"example: echo SECRET | {PROG} user add plc --role operator",
+    )
     p.add_argument("--users", type=Path, default=None, help=f"users file (default {users_file()})")
-    sub = p.add_subparsers(dest="what", required=True)
-    user = sub.add_parser("user", help="add, remove or list users").add_subparsers(
-        dest="action", required=True
+    sub = cli_common.add_subcommands(p, dest="what", required=True)
+    user = cli_common.add_subcommands(
+        sub.add_parser("user", help="add, remove or list users"), dest="action", required=True
     )
     add = user.add_parser(
         "add", help="add a user (or set its role and password); the password is read from stdin"
     )
     add.add_argument("name")
     add.add_argument("--role", required=True, choices=[str(r) for r in RemoteRole])
-    remove = user.add_parser("remove", help="remove a user")
-    remove.add_argument("name")
+    user.add_parser("remove", help="remove a user").add_argument("name")
     user.add_parser("list", help="the users and their roles")
     return p
 

@@ -9,9 +9,11 @@ import socket
 from pathlib import Path
 
 from asyncua import Server, ua
+from asyncua.common.utils import ServiceError
 from asyncua.crypto.cert_gen import setup_self_signed_certificate
 from asyncua.crypto.truststore import TrustStore
 from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
+from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID
 
 from sorter_gui import paths
@@ -61,10 +63,34 @@ async def setup_security(server: Server, config: OpcuaConfig, pki: Path | None) 
         log.info("OPC UA: made the server certificate %s", cert)
     await server.load_certificate(str(cert))
     await server.load_private_key(str(key))
-    store = TrustStore([trusted], [])
-    await store.load()
-    validator = CertificateValidator(
-        CertificateValidatorOptions.TRUSTED_VALIDATION | CertificateValidatorOptions.PEER_CLIENT,
-        store,
-    )
-    server.set_certificate_validator(validator)  # type: ignore[arg-type]
+    server.set_certificate_validator(await trust_list(trusted))  # type: ignore[arg-type]
+
+
+async def trust_list(trusted: Path):
+    """The client certificates accepted: those in ``trusted`` (none while it is empty); each
+    refusal is logged with the folder to put the certificate in."""
+    validator = None
+    if any(p.is_file() for p in trusted.iterdir()):
+        store = TrustStore([trusted], [])
+        await store.load()
+        validator = CertificateValidator(
+            CertificateValidatorOptions.TRUSTED_VALIDATION
+            | CertificateValidatorOptions.PEER_CLIENT,
+            store,
+        )
+
+    async def validate(cert: x509.Certificate, app: ua.ApplicationDescription) -> None:
+        try:
+            if validator is None:
+                raise ServiceError(ua.StatusCodes.BadCertificateUntrusted)
+            await validator(cert, app)
+        except ServiceError:
+            log.warning(
+                "OPC UA: the client certificate of %s (%s) refused: it is not in the trust list %s",
+                app.ApplicationUri,
+                cert.subject.rfc4514_string(),
+                trusted,
+            )
+            raise
+
+    return validate
