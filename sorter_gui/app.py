@@ -29,6 +29,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim", action="store_true", help="use the simulated camera and arm")
     p.add_argument("--start-job", action="store_true", help="start a sorting job at once")
     p.add_argument(
+        "--opcua",
+        action="store_true",
+        help="serve the cell over OPC UA ([opcua] endpoint; needs the [line] extra)",
+    )
+    p.add_argument(
         "--quit-after",
         type=number(0.0, 7 * 86_400.0),
         default=None,
@@ -109,6 +114,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     install_roles(window, ask=args.quit_after is None)  # operator mode; engineer by PIN
     app.aboutToQuit.connect(services.shutdown)
     services.start()
+    server = None
+    if args.opcua or config.opcua.enabled:
+        # deferred: asyncua takes about a second to import; only a served cell needs it
+        from sorter_gui.app_opcua import serve_window
+
+        try:
+            server = serve_window(window, services)
+        except RuntimeError as exc:  # the server could not start: one line naming why
+            print(f"{PROG}: {exc}", file=sys.stderr)
+            show_startup_error(str(exc), args.quit_after)
+            services.shutdown()
+            return 2
+        app.aboutToQuit.connect(server.stop)
     log.info("config %s; settings save to %s", source.describe(), source.save_path)
     log.info("log file %s", log_file)
     settings = QSettings("sorter_gui", "sorter-gui")  # window geometry only

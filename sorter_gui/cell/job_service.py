@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from typing import Any
 
 from PySide6.QtCore import QObject, QThread, Signal, Slot
@@ -87,6 +88,8 @@ class JobService(QObject):
         self.last_error = ""
         self._runner: _JobRunner | None = None
         self._thread: QThread | None = None
+        # called with each new job before it runs (any thread may then listen to its events)
+        self.new_job_hooks: list[Callable[[SortJob], None]] = []
         # connected first, so the summary is here when any other receiver of it runs
         self.finished.connect(self._on_finished)
 
@@ -193,6 +196,8 @@ class JobService(QObject):
             resume=resume,
         )
         self._relay(self.job.events)
+        for hook in self.new_job_hooks:
+            hook(self.job)
         self.summary = None
         self.started_at = time.monotonic()
         self._run.emit(self.job)
