@@ -33,6 +33,16 @@ log = logging.getLogger(__name__)
 STATUS_POLL_S = 0.25
 
 
+class _NoStartTraceback(logging.Filter):
+    """asyncua logs a failed start with its traceback; the server reports it in one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "error starting server" not in record.getMessage()
+
+
+logging.getLogger("asyncua.server.server").addFilter(_NoStartTraceback())
+
+
 class OpcuaError(RuntimeError):
     """The server could not start (one line, naming the endpoint)."""
 

@@ -1,0 +1,75 @@
+"""``sorter-job --serve`` as the line runs it: a real process waiting for OPC UA commands."""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import socket
+import subprocess
+import sys
+
+from client import connect
+from conftest import PASSWORDS
+
+from sorter_gui.config import save_toml
+from sorter_gui.sim.cell_config import sim_config
+
+CLI = [sys.executable, "-m", "sorter_gui.cell.job_cli"]
+
+
+def _config(tmp_path, opcua_config, users):
+    path = tmp_path / "cell.toml"
+    config = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.02)
+    save_toml(path, config.model_copy(update={"opcua": opcua_config.model_copy(update={"users": users.path})}))
+    return path
+
+
+def test_serve_runs_a_job_for_the_line_and_ends_on_ctrl_c(tmp_path, opcua_config, users):
+    proc = subprocess.Popen(
+        [*CLI, "--config", str(_config(tmp_path, opcua_config, users)), "--serve"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        for line in proc.stderr:  # the lines before it: where files go
+            if "serving the cell on" in line:
+                break
+        else:
+            raise AssertionError(f"no serving line; exit {proc.wait()}")
+        assert opcua_config.endpoint in line and "Remote mode" in line
+
+        async def job():
+            async with connect(opcua_config.endpoint, "plc", PASSWORDS["plc"]) as c:
+                status, text = await c.start()
+                assert status.is_good(), text
+                await c.wait_for("Job/Id", lambda v: v > 0)
+                await c.wait_for("State/CurrentState", "Idle", timeout_s=90)
+                return await c.read("Job/PartsDone")
+
+        assert asyncio.run(job()) >= 3
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stderr.close()
+        proc.stdout.close()
+
+
+def test_serve_on_a_taken_port_is_one_line_naming_it(tmp_path, opcua_config, users):
+    port = int(opcua_config.endpoint.rsplit(":", 1)[1].split("/")[0])
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", port))
+        taken.listen()
+        done = subprocess.run(
+            [*CLI, "--config", str(_config(tmp_path, opcua_config, users)), "--serve"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    assert done.returncode == 2
+    last = done.stderr.strip().splitlines()[-1]
+    assert f"port {port}" in last and "is taken" in last and "opcua.endpoint" in last
+    assert "Traceback" not in done.stderr
