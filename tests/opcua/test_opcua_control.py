@@ -149,3 +149,38 @@ def test_a_taken_port_is_one_line_naming_it(server, cell, users):
     text = str(err.value)
     assert "\n" not in text and "opcua.endpoint" in text and "is taken" in text
     assert server.config.endpoint.split(":")[-1].split("/")[0] in text
+
+
+def test_select_recipe_by_an_engineer_only(server, cell, tmp_path):
+    from sorter_gui.config import save_toml
+
+    cell.tracker.set_mode(ControlMode.REMOTE, "test")
+    recipes = tmp_path / "recipes"
+    recipes.mkdir()
+    base = cell.parts.config
+    save_toml(
+        recipes / "careful.toml",
+        base.model_copy(update={"job": base.job.model_copy(update={"max_retries": 5})}),
+    )
+    save_toml(
+        recipes / "other_arm.toml",
+        base.model_copy(update={"arm": base.arm.model_copy(update={"speed_mm_s": 10.0})}),
+    )
+
+    def name(text: str) -> ua.Variant:
+        return ua.Variant(text, ua.VariantType.String)
+
+    async def scenario():
+        async with connect(server.endpoint, "plc", PASSWORDS["plc"]) as c:
+            assert (await c.call("SelectRecipe", name("careful")))[0].value == DENIED
+        async with connect(server.endpoint, "eng", PASSWORDS["eng"]) as c:
+            status, text = await c.call("SelectRecipe", name("other_arm"))
+            assert status.value == ua.StatusCodes.BadInvalidState and "changes arm" in text
+            status, text = await c.call("SelectRecipe", name("nothing"))
+            assert status.value == ua.StatusCodes.BadInvalidState and "careful" in text
+            status, text = await c.call("SelectRecipe", name("careful"))
+            assert status.is_good(), text
+            await c.wait_for("Recipe", "careful")
+
+    asyncio.run(scenario())
+    assert cell.parts.config.job.max_retries == 5 and cell.parts.config.arm == base.arm
