@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 
+import pytest
 from client import connect
 from conftest import PASSWORDS
 
@@ -61,18 +62,32 @@ def test_serve_runs_a_job_for_the_line_and_ends_on_ctrl_c(tmp_path, opcua_config
         proc.stdout.close()
 
 
-def test_serve_on_a_taken_port_is_one_line_naming_it(tmp_path, opcua_config, users):
+def command_name(command: list[str]) -> str:
+    return "sorter-job" if "--serve" in command else "sorter-gui"
+
+
+@pytest.mark.parametrize(
+    "command",
+    [[*CLI, "--serve"], [sys.executable, "-m", "sorter_gui.app", "--opcua", "--quit-after", "5"]],
+    ids=["sorter-job --serve", "sorter-gui --opcua"],
+)
+def test_a_taken_port_is_one_line_naming_it(tmp_path, opcua_config, users, command):
     port = int(opcua_config.endpoint.rsplit(":", 1)[1].split("/")[0])
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", port))
         taken.listen()
         done = subprocess.run(
-            [*CLI, "--config", str(_config(tmp_path, opcua_config, users)), "--serve"],
+            [*command, "--config", str(_config(tmp_path, opcua_config, users))],
             capture_output=True,
             text=True,
             timeout=120,
         )
     assert done.returncode == 2
-    last = done.stderr.strip().splitlines()[-1]
-    assert f"port {port}" in last and "is taken" in last and "opcua.endpoint" in last
+    # (the offscreen Qt platform may add its own notes to stderr)
+    (line,) = [line for line in done.stderr.splitlines() if "opcua.endpoint" in line]
+    assert (
+        f"port {port}" in line
+        and "is taken" in line
+        and line.startswith(f"{command_name(command)}: ")
+    )
     assert "Traceback" not in done.stderr
