@@ -67,7 +67,17 @@ class GuiCell:
         self.tracker = CellTracker(mode)
         self.recipe = ""
         self._gui = _GuiThread()
+        self._estop_by: str | None = None
         services.job.new_job_hooks.append(self._on_new_job)
+        # the window's own E-STOP button and its reset reach the line's state too
+        services.arm.estop_changed.connect(self._on_estop)
+
+    def _on_estop(self, active: bool) -> None:
+        if active:
+            who, self._estop_by = self._estop_by or "the window", None
+            self.tracker.on_estop(who)
+        else:
+            self.tracker.reset()
 
     def _on_new_job(self, job: SortJob) -> None:
         job.events.state_changed.connect(self.tracker.on_job_state)
@@ -121,6 +131,7 @@ class GuiCell:
 
     def emergency_stop(self, caller: Caller) -> str:
         check_access(Command.EMERGENCY_STOP, caller, self.tracker.mode)
+        self._estop_by = str(caller)
         self.services.job.estop()  # the arm's e-stop lane, from this thread, nothing waited for
         log.warning("EMERGENCY STOP by %s", caller)
         self.tracker.on_estop(str(caller))
@@ -130,8 +141,7 @@ class GuiCell:
         check_access(Command.RESET_FAULT, caller, self.tracker.mode)
         if self.services.job.running:
             raise Refused("ResetFault: a job is running (stop it first)")
-        self._gui.run(self.services.arm.reset_estop)
-        self.tracker.reset()
+        self._gui.run(self.services.arm.reset_estop)  # (the tracker is reset through it)
         log.warning("fault reset by %s", caller)
         return f"fault reset (asked by {caller}); the cell is idle"
 

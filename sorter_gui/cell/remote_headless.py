@@ -56,6 +56,7 @@ class HeadlessCell:
         self._lock = threading.Lock()
         self._estopped = False
         self._frames: list[float] = []
+        self._alarms: tuple[int, ...] = ()
 
     # --- life -----------------------------------------------------------------------------
 
@@ -237,12 +238,15 @@ class HeadlessCell:
         short, full = describe_detector(self.parts.detector, self.parts.config)
         try:
             connected = self.parts.arm.is_connected()
+            with self._lock:  # the arm is read only between jobs (a job owns its link)
+                if connected and not self.running:
+                    self._alarms = tuple(self.parts.arm.alarms())
         except Exception:
             connected = False
         return CellStatus(
             arm_connected=connected,
             estopped=self._estopped,
-            alarms=(),
+            alarms=self._alarms,
             camera_fps=fps,
             detector=short,
             model=full,

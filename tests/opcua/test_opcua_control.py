@@ -184,3 +184,42 @@ def test_select_recipe_by_an_engineer_only(server, cell, tmp_path):
 
     asyncio.run(scenario())
     assert cell.parts.config.job.max_retries == 5 and cell.parts.config.arm == base.arm
+
+
+class DetectorThatFailsOnce:
+    """The cell's detector, failing its first detection (a fault injector, as a broken model
+    file or a driver error would)."""
+
+    def __init__(self, detector) -> None:
+        self._detector = detector
+        self.failed = False
+
+    def __getattr__(self, name):
+        return getattr(self._detector, name)
+
+    def detect(self, frame):
+        if not self.failed:
+            self.failed = True
+            raise OSError("the detector's model file could not be read")
+        return self._detector.detect(frame)
+
+
+def test_a_fault_and_its_reset(server, cell):
+    cell.tracker.set_mode(ControlMode.REMOTE, "test")
+    cell.parts.detector = DetectorThatFailsOnce(cell.parts.detector)
+
+    async def scenario():
+        async with connect(server.endpoint, "plc", PASSWORDS["plc"]) as c:
+            assert (await c.start())[0].is_good()
+            await c.wait_for("State/CurrentState", "Faulted")
+            assert "model file could not be read" in await c.read("State/Reason")
+            status, text = await c.call("ResetFault")
+            assert status.is_good(), text
+            assert await c.read("State/CurrentState") == "Idle"
+            assert (await c.start())[0].is_good()
+            await c.wait_for("Job/JobState", "done")
+            assert await c.read("State/CurrentState") == "Idle"
+
+    asyncio.run(scenario())
+    assert cell.wait(60.0)  # the job's thread hands its summary over after the last event
+    assert cell.summary["state"] == "done" and cell.summary["parts_left"] == 0

@@ -87,3 +87,22 @@ def test_the_window_switches_remote_and_shows_who_started(qtbot, window, caplog)
     assert done >= 3
     assert "remote start by plc (operator)" in caplog.text
     qtbot.waitUntil(lambda: "remote start by plc" in window.log_panel.toPlainText(), timeout=5_000)
+
+
+def test_the_window_e_stop_and_a_remote_reset(qtbot, window):
+    endpoint = window.services.parts.config.opcua.endpoint
+    window.remote_toggle.click()
+    window.services.job.estop()  # as the window's E-STOP button does
+
+    async def scenario():
+        async with connect(endpoint, "plc", PASSWORDS["plc"]) as c:
+            await c.wait_for("State/CurrentState", "Faulted")
+            assert "the window" in await c.read("State/Reason")
+            await c.wait_for("Arm/EmergencyStop", True)
+            status, text = await c.call("ResetFault")
+            assert status.is_good(), text
+            assert await c.read("State/CurrentState") == "Idle"
+            await c.wait_for("Arm/EmergencyStop", False)
+
+    in_thread(qtbot, scenario)
+    assert not window.services.arm.estopped
