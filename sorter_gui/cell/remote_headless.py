@@ -96,6 +96,10 @@ class HeadlessCell:
         with self._lock:
             if self.running:
                 raise Refused("Start: a job is already running")
+            if self._thread is not None:  # an ended job's thread closes its records first
+                self._thread.join(10.0)
+                if self._thread.is_alive():
+                    raise Refused("Start: the last job is still closing its records")
             if self._estopped:
                 raise Refused("Start: the emergency stop is active (ResetFault first)")
             settings = self.parts.job_settings()
