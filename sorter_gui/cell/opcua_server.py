@@ -41,6 +41,8 @@ class _NoStartTraceback(logging.Filter):
 
 
 logging.getLogger("asyncua.server.server").addFilter(_NoStartTraceback())
+# asyncua logs every request and every node it loads at INFO: the cell's log keeps its warnings
+logging.getLogger("asyncua").setLevel(logging.WARNING)
 
 
 class OpcuaError(RuntimeError):

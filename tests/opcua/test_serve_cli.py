@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import os
 import signal
 import socket
 import subprocess
@@ -91,3 +92,45 @@ def test_a_taken_port_is_one_line_naming_it(tmp_path, opcua_config, users, comma
         and line.startswith(f"{command_name(command)}: ")
     )
     assert "Traceback" not in done.stderr
+
+
+def test_sorter_gui_opcua_serves_while_the_window_runs(tmp_path, opcua_config, users):
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sorter_gui.app",
+            "--config",
+            str(_config(tmp_path, opcua_config, users)),
+            "--opcua",
+            "--quit-after",
+            "60",
+            "--log-file",
+            str(tmp_path / "gui.log"),
+        ],
+        stdout=subprocess.DEVNULL,  # (a pipe nobody reads would block the process)
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "QT_QPA_PLATFORM": "offscreen"},
+    )
+    try:
+
+        async def read_state():
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + 60
+            while True:  # the window takes a while to come up: retry until the server answers
+                try:
+                    async with connect(opcua_config.endpoint, "mes", PASSWORDS["mes"]) as c:
+                        return await c.read("State/CurrentState"), await c.read("ControlMode")
+                except (TimeoutError, OSError):
+                    if loop.time() > deadline:
+                        raise
+                    await asyncio.sleep(0.2)
+
+        assert asyncio.run(read_state()) == ("Idle", "Local")
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert "OPC UA server on" in (tmp_path / "gui.log").read_text()
