@@ -3,29 +3,19 @@ headless, and real asyncua clients."""
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 
 import pytest
+from opcua_client import PASSWORDS, ROLES, free_port
 
 from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.opcua_server import OpcuaServer
 from sorter_gui.cell.opcua_users import UsersFile
 from sorter_gui.cell.records import JobRecords
-from sorter_gui.cell.remote import RemoteRole
 from sorter_gui.cell.remote_headless import HeadlessCell
 from sorter_gui.config import OpcuaConfig
 from sorter_gui.sim.cell_config import sim_config
-
-PASSWORDS = {"plc": "operator-pw-1", "mes": "viewer-pw-1", "eng": "engineer-pw-1"}
-ROLES = {"plc": RemoteRole.OPERATOR, "mes": RemoteRole.VIEWER, "eng": RemoteRole.ENGINEER}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(autouse=True)

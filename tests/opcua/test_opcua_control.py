@@ -7,8 +7,7 @@ import asyncio
 import pytest
 from asyncua import ua
 from asyncua.ua.uaerrors import BadUserAccessDenied
-from client import connect
-from conftest import PASSWORDS
+from opcua_client import PASSWORDS, connect
 
 from sorter_gui.cell.opcua_server import OpcuaError, OpcuaServer
 from sorter_gui.cell.remote import ControlMode

@@ -6,8 +6,7 @@ import asyncio
 import json
 
 from asyncua import ua
-from client import connect, subscribe
-from conftest import PASSWORDS
+from opcua_client import PASSWORDS, connect, subscribe
 
 from sorter_gui.cell.remote import ControlMode
 

@@ -14,9 +14,8 @@ import pytest
 from asyncua import Client, ua
 from asyncua.crypto.cert_gen import setup_self_signed_certificate
 from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
-from client import connect
-from conftest import PASSWORDS
 from cryptography.x509.oid import ExtendedKeyUsageOID
+from opcua_client import PASSWORDS, connect
 
 from sorter_gui.cell.opcua_server import OpcuaServer
 from sorter_gui.cell.opcua_users import LOCKOUT_S, MAX_FAILURES, LoginGate, UsersError, UsersFile

@@ -9,8 +9,7 @@ import threading
 
 import pytest
 from asyncua import ua
-from client import connect
-from conftest import PASSWORDS
+from opcua_client import PASSWORDS, connect
 from PySide6.QtCore import QCoreApplication, QEvent
 
 from sorter_gui.app_opcua import serve_window

@@ -10,8 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from client import connect
-from conftest import PASSWORDS
+from opcua_client import PASSWORDS, connect
 
 from sorter_gui.config import save_toml
 from sorter_gui.sim.cell_config import sim_config

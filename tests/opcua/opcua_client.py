@@ -1,15 +1,26 @@
-"""A test's asyncua client: connect as a user (or anonymously), call the cell's methods and get
-the status code and text back, collect data changes."""
+"""The OPC UA tests' users, and a test's asyncua client: connect as a user (or anonymously),
+call the cell's methods and get the status code and text back, collect data changes."""
 
 from __future__ import annotations
 
 import asyncio
+import socket
 from contextlib import asynccontextmanager
 from typing import Any
 
 from asyncua import Client, ua
 
 from sorter_gui.cell.opcua_space import NAMESPACE
+from sorter_gui.cell.remote import RemoteRole
+
+PASSWORDS = {"plc": "operator-pw-1", "mes": "viewer-pw-1", "eng": "engineer-pw-1"}
+ROLES = {"plc": RemoteRole.OPERATOR, "mes": RemoteRole.VIEWER, "eng": RemoteRole.ENGINEER}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 @asynccontextmanager
