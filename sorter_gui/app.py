@@ -114,16 +114,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     install_roles(window, ask=args.quit_after is None)  # operator mode; engineer by PIN
     app.aboutToQuit.connect(services.shutdown)
     services.start()
-    server = None
     if args.opcua or config.opcua.enabled:
         # deferred: asyncua takes about a second to import; only a served cell needs it
-        from sorter_gui.app_opcua import serve_window
-
         try:
+            from sorter_gui.app_opcua import serve_window
+
             server = serve_window(window, services)
-        except RuntimeError as exc:  # the server could not start: one line naming why
-            print(f"{PROG}: {exc}", file=sys.stderr)
-            show_startup_error(str(exc), args.quit_after)
+        except (ImportError, RuntimeError) as exc:  # no asyncua, or the server cannot start
+            text = str(exc)
+            if isinstance(exc, ImportError):
+                text = f"--opcua needs the OPC UA server ({exc}): pip install 'sorter_gui[line]'"
+            print(f"{PROG}: {text}", file=sys.stderr)
+            show_startup_error(text, args.quit_after)
             services.shutdown()
             return 2
         app.aboutToQuit.connect(server.stop)

@@ -341,7 +341,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         if args.serve:
             # deferred: asyncua takes about a second to import, and only --serve needs it
-            from sorter_gui.cell.opcua_serve import OpcuaError, serve
+            try:
+                from sorter_gui.cell.opcua_serve import OpcuaError, serve
+            except ImportError as exc:
+                raise ConfigError(
+                    f"--serve needs the OPC UA server ({exc}): pip install 'sorter_gui[line]'"
+                ) from None
 
             try:
                 return serve(parts, records)
