@@ -33,6 +33,14 @@ def test_browse_read_and_a_whole_job(server, cell):
             assert await c.read("State/CurrentState") == "Idle"
             assert await c.read("ControlMode") == "Remote"
             assert set(await c.read("Catalogue")) == {"stabilivolt", "drcode", "inductance"}
+            for path, unit in (
+                ("Job/CurrentPick/X", "mm"),
+                ("Job/SecondsPerPick", "s"),
+                ("Camera/Fps", "fps"),
+            ):
+                eu = await c.node(path).get_child("0:EngineeringUnits")
+                assert (await eu.read_value()).DisplayName.Text == unit
+                assert await c.node(path).read_data_type_as_variant_type() == ua.VariantType.Double
             changes = await subscribe(c, ["State/CurrentState", "Job/PartsDone"], events=True)
             status, text = await c.start()
             assert status.is_good(), text
