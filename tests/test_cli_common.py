@@ -53,6 +53,7 @@ def test_every_script_is_declared_once() -> None:
         "sorter-train",
         "sorter-calibrate",
         "sorter-job",
+        "sorter-opcua",
         "sorter-gui",
     }
     assert "sorter-gui" in PROJECT["gui-scripts"]  # no console window on Windows

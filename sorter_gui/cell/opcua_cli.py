@@ -30,9 +30,12 @@ def build_parser() -> argparse.ArgumentParser:
     add = user.add_parser(
         "add", help="add a user (or set its role and password); the password is read from stdin"
     )
-    add.add_argument("name")
-    add.add_argument("--role", required=True, choices=[str(r) for r in RemoteRole])
-    user.add_parser("remove", help="remove a user").add_argument("name")
+    add.add_argument("name", help="the user name the client signs in with")
+    add.add_argument(
+        "--role", required=True, choices=[str(r) for r in RemoteRole], help="what the user may do"
+    )
+    remove = user.add_parser("remove", help="remove a user")
+    remove.add_argument("name", help="the user to remove")
     user.add_parser("list", help="the users and their roles")
     return p
 

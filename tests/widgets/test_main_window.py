@@ -279,11 +279,15 @@ def test_start_is_refused_without_the_arm(qtbot, window, services, cell_config, 
     window.tabs.setCurrentWidget(window.arm_panel)
     qtbot.mouseClick(window.arm_panel.disconnect_button, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: not services.arm.connected, timeout=5000)
-    with caplog.at_level(logging.ERROR):
+    job_log = logging.getLogger("sorter_gui.cell.job_service")
+    with caplog.at_level(logging.ERROR, logger=job_log.name):
         qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
     assert not services.job.running
     assert services.job.last_error == "the arm is not connected"
-    assert "cannot start: the arm is not connected" in caplog.text
+    assert "cannot start: the arm is not connected" in caplog.text, (
+        f"logger disabled={job_log.disabled} propagate={job_log.propagate} "
+        f"root level={logging.getLogger().level} disable={logging.root.manager.disable}"
+    )
     assert window.log_panel.toPlainText().count("the arm is not connected") == 1
     with qtbot.waitSignal(services.arm.connected_changed, timeout=5000):
         qtbot.mouseClick(window.arm_panel.connect_button, Qt.MouseButton.LeftButton)
