@@ -1,6 +1,7 @@
 """The operator window during a simulated job; prints a markdown table.
 
     .venv/bin/python benchmarks/gui.py [--parts 10] [--time-scale 1.0] [--fps 17]
+        [--opcua-clients 20]
 
 The real window (offscreen) on the real simulated cell: 2448x2050 camera frames at 17 fps, live
 detection on, a whole sorting job started from the Start button. Measured:
@@ -13,6 +14,12 @@ detection on, a whole sorting job started from the Start button. Measured:
 - job wall time against the arm's own motion time (the durations the simulated arm's motion
   model prescribes for every move, dwell and gripper action): the difference is software
   overhead (capture, detection, planning, verification, hand-overs between threads).
+
+With ``--opcua-clients N`` the window also serves its cell over OPC UA as ``sorter-gui --opcua``
+does (``app_opcua.serve_window``; a free localhost port, the unsigned endpoint and a users file
+of this run's own), and N asyncua clients in a process of their own
+(``benchmarks/opcua_clients.py``) subscribe to the job's counts, state and current pick during
+the whole job: the same figures, with the data-change notifications they received.
 """
 
 from __future__ import annotations
@@ -76,7 +83,21 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="set the interpreter's thread switch interval (s; Python's default 0.005)",
     )
+    p.add_argument(
+        "--opcua-clients",
+        type=int,
+        default=0,
+        help="serve the cell over OPC UA with N subscribed clients during the job (0: no server)",
+    )
+    p.add_argument(
+        "--opcua-interval-ms",
+        type=float,
+        default=10.0,
+        help="the clients' publishing interval (ms)",
+    )
     args = p.parse_args(argv)
+    if args.opcua_clients < 0:
+        p.error(f"--opcua-clients {args.opcua_clients}: expected 0 or more")
     if args.switch_interval is not None:
         sys.setswitchinterval(args.switch_interval)
 
@@ -90,6 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         width=args.width,
         height=args.height,
     )
+    if args.opcua_clients:
+        # deferred: asyncua only for a served cell, as sorter-gui --opcua does
+        from opcua_clients import Clients, with_opcua  # benchmarks/opcua_clients.py
+
+        config = with_opcua(config, tmp)
     parts = build_cell(config)
     parts.arm = TimedSimArm(
         parts.world, speed_mm_s=config.arm.speed_mm_s, time_scale=config.arm.time_scale
@@ -110,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     window.resize(1500, 950)
     window.show()
     services.start()
+    server = clients = None
 
     # Lag probe: every SLOT_S a zero-timer is posted; its lag is how long after the slot it
     # ran. When the loop was blocked, every slot that passed meanwhile counts with the wait an
@@ -152,6 +179,18 @@ def main(argv: list[str] | None = None) -> int:
         return bool(condition())
 
     try:
+        if args.opcua_clients:
+            from sorter_gui.app_opcua import serve_window  # deferred: as sorter-gui --opcua
+
+            server = serve_window(window, services)
+            budget = job_budget_s(parts.arm, config, args.parts, slack_s=180)
+            clients = Clients(config.opcua.endpoint, args, seconds=budget)
+            if not spin_until(lambda: clients.ready or clients.gone, 120):
+                print(f"{args.opcua_clients} OPC UA clients did not subscribe", file=sys.stderr)
+                return 1
+            if clients.gone:
+                print("the OPC UA clients' process ended before they subscribed", file=sys.stderr)
+                return 1
         if not spin_until(lambda: window.view.frames_shown > 5, 30):
             print("the live view showed no frames", file=sys.stderr)
             return 1
@@ -174,6 +213,11 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.monotonic()
         measuring[0] = True
         due[0] = time.perf_counter()
+        if clients is not None:
+            clients.send("count")  # from now on: the initial values are not counted
+            if not spin_until(lambda: clients.counting or clients.gone, 30):
+                print("the OPC UA clients did not start counting", file=sys.stderr)
+                return 1
         window.job_panel.start_button.click()
         budget = job_budget_s(parts.arm, config, args.parts, slack_s=60)
         if not spin_until(lambda: bool(done), budget):
@@ -186,8 +230,19 @@ def main(argv: list[str] | None = None) -> int:
         delivered = received[0]
         grabbed = _grabbed(services) - grabbed0
         summary = done[0]
+        if clients is not None:
+            spin_until(lambda: False, 0.5)  # the last notifications' publishing interval
+            clients.send("stop")
+            if not spin_until(lambda: clients.result is not None or clients.gone, 60):
+                print("the OPC UA clients did not report", file=sys.stderr)
+                return 1
     finally:
         probe.stop()
+        if clients is not None:
+            clients.close()
+        if server is not None:
+            server.stop()
+            window.remote_toggle.disconnect_feed()
         window.close()
         services.shutdown()
         window.deleteLater()
@@ -196,7 +251,23 @@ def main(argv: list[str] | None = None) -> int:
     own = parts.arm.own_seconds
     overhead = wall - own
     lag_ms = [1000 * g for g in lags]
-    rows = [
+    rows: list[tuple[str, str, str]] = []
+    if clients is not None:
+        got = clients.result or {}
+        per = got.get("per_client") or [0]
+        rows += [
+            (
+                "OPC UA clients subscribed (separate process; publishing interval ms)",
+                f"{got.get('clients', 0)} ({args.opcua_interval_ms:g})",
+                "",
+            ),
+            (
+                "data-change notifications received during the job (all / per client min-max)",
+                f"{got.get('notifications', 0)} / {min(per)}-{max(per)}",
+                "",
+            ),
+        ]
+    rows += [
         ("camera frames", f"{args.width}x{args.height} at {args.fps:g} fps", ""),
         ("frames produced by the camera clock / s", f"{grabbed / wall:.1f}", ""),
         ("frames grabbed and delivered to the window / s", f"{delivered / wall:.1f}", ""),
