@@ -19,6 +19,7 @@ import argparse
 import asyncio
 import contextlib
 import json
+import logging
 import socket
 import subprocess
 import sys
@@ -182,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if not args.url.startswith("opc.tcp://127.0.0.1:"):
         p.error(f"url {args.url}: expected opc.tcp://127.0.0.1:PORT/... (localhost only)")
+    # asyncua's client warns of every revised session timeout and publishing value: not news here
+    logging.basicConfig(level=logging.ERROR)
     result = asyncio.run(run(args.url, args.clients, args.interval_ms, args.seconds))
     print(json.dumps(result), flush=True)
     return 0
