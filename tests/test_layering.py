@@ -5,9 +5,9 @@ at a driver, no torch at the window's start), and what they cannot say (cell's Q
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
-
-from importlinter.cli import lint_imports
 
 PACKAGE = Path(__file__).resolve().parents[1] / "sorter_gui"
 
@@ -41,4 +41,10 @@ def test_cell_uses_qtcore_only() -> None:
 
 
 def test_the_import_contracts_hold() -> None:
-    assert lint_imports(config_filename=str(PACKAGE.parent / "pyproject.toml"), no_cache=True) == 0
+    # in a process of its own: import-linter's logging setup (dictConfig) would disable every
+    # logger already made in this one, the cell's included
+    lint = Path(sys.executable).with_name("lint-imports")
+    done = subprocess.run(
+        [str(lint), "--no-cache"], cwd=PACKAGE.parent, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
