@@ -63,3 +63,9 @@ class StrangerClutter:
         pixels = np.where(alpha[..., None] > 1e-3, colour / np.maximum(alpha[..., None], 1e-3), 0)
         pixels = np.clip(pixels + 0.5, 0, 255).astype(np.uint8)
         return Cutout(-1, pixels, alpha.astype(np.float32), 0.0, "rendered", f"stranger {kind}")
+
+
+def stranger_clutter(kinds: Sequence[str] | None, parts: Sequence[str]) -> StrangerClutter:
+    """The clutter ``sorter-dataset paste`` draws (installed as the dataset renderer
+    ``strangers``): ``kinds``, else every stranger not named like one of ``parts``."""
+    return StrangerClutter(clutter_kinds(kinds, parts))

@@ -6,6 +6,8 @@ sorter-dataset show data/synth --out sheet.png
 sorter-dataset import SOURCE --out DIR [--format auto|yolo|yolo-obb|dota|labelme|coco|...]
                      [--names A B ...] [--images FOLDER] [--force]
 sorter-dataset export DIR --format yolo-obb|yolo|dota|coco --out OUT [--force]
+sorter-dataset paste DIR --out OUT --images N [--seed S] [--backgrounds FOLDER]
+                     [--no-strangers | --strangers KIND ...] [--no-photometric] [--force]
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 
 from sorter_gui import cli_common, plugins
 from sorter_gui.cli_common import default_workers, integer
+from sorter_gui.vision.copy_paste import CopyPasteOptions, write_paste_dataset
 from sorter_gui.vision.dataset import ANNOTATIONS_FILE, IMAGE_FORMATS, CocoDataset, DatasetError
 from sorter_gui.vision.detection import NUM_DIRECTIONS
 from sorter_gui.vision.draw import save_contact_sheet
@@ -35,7 +38,8 @@ PROG = "sorter-dataset"
 EXAMPLES = """examples:
   sorter-dataset synth --images 200 --seed 1 --out data/synth [--width 1280 --height 1024]
   sorter-dataset check data/synth
-  sorter-dataset show data/synth --out sheet.png"""
+  sorter-dataset show data/synth --out sheet.png
+  sorter-dataset paste my_photos --out data/pasted --images 200 --seed 1"""
 MAX_SIDE = 8192  # pixels of a rendered image
 
 
@@ -140,6 +144,43 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--format", choices=EXPORT_FORMATS, required=True, help="format to write")
     exp.add_argument("--out", type=Path, required=True, help="folder to write")
     exp.add_argument("--force", action="store_true", help="replace a non-empty --out")
+
+    paste = sub.add_parser(
+        "paste",
+        help="copy-paste synthesis: more labelled tables from a few labelled photos",
+    )
+    paste.add_argument("directory", type=Path, help="the labelled photos (a dataset folder)")
+    paste.add_argument("--out", type=Path, required=True, help="output folder")
+    paste.add_argument(
+        "--images", type=integer(1, 1_000_000), required=True, help="number of images"
+    )
+    paste.add_argument(
+        "--seed", type=integer(0, 2**32 - 1), default=0, help="dataset seed (default 0)"
+    )
+    paste.add_argument(
+        "--backgrounds",
+        type=Path,
+        default=None,
+        help="folder of empty-table photos (default: the photos with their parts removed)",
+    )
+    clutter = paste.add_mutually_exclusive_group()
+    clutter.add_argument(
+        "--no-strangers", action="store_true", help="no rendered strangers as clutter"
+    )
+    clutter.add_argument(
+        "--strangers",
+        nargs="+",
+        default=None,
+        metavar="KIND",
+        help="the stranger kinds drawn as clutter (default: every kind not named like a part;"
+        " leave out those that look like one of your parts, e.g. screw beside bolts)",
+    )
+    paste.add_argument(
+        "--no-photometric",
+        action="store_true",
+        help="no exposure, white balance, blur, noise or JPEG variation (images as PNG)",
+    )
+    paste.add_argument("--force", action="store_true", help="replace a dataset already in --out")
     return parser
 
 
@@ -169,6 +210,39 @@ def cmd_synth(args: argparse.Namespace) -> int:
     print(
         f"wrote {len(dataset.images)} images, {len(dataset.annotations)} parts to {args.out} "
         f"in {elapsed:.1f} s ({len(dataset.images) / elapsed:.1f} images/s)"
+    )
+    return 0
+
+
+def cmd_paste(args: argparse.Namespace) -> int:
+    cli_common.output_dir(args.out, "--out")
+    clutter = None
+    if not args.no_strangers:
+        # the simulator's strangers, installed as the dataset renderer "strangers"
+        make_clutter = plugins.load(plugins.DATASET_RENDERER, "strangers")
+        parts = CocoDataset.load(args.directory, check_files=False).categories
+        clutter = make_clutter(args.strangers, parts)
+    options = CopyPasteOptions(photometric=None) if args.no_photometric else CopyPasteOptions()
+    started = time.perf_counter()
+    dataset = write_paste_dataset(
+        args.directory,
+        args.out,
+        args.images,
+        args.seed,
+        backgrounds=args.backgrounds,
+        options=options,
+        clutter=clutter,
+        clutter_name="" if clutter is None else f"strangers {' '.join(clutter.kinds)}",
+        force=args.force,
+        progress=_progress_printer(args.images),
+    )
+    elapsed = time.perf_counter() - started
+    info = dataset.info
+    print(
+        f"wrote {len(dataset.images)} images, {len(dataset.annotations)} parts to {args.out} in"
+        f" {elapsed:.1f} s, from {info['cutouts']} cut-outs (masks {info['cutout_masks']},"
+        f" {info['parts_left_out']} parts left out) on {info['background_count']} backgrounds"
+        f" ({info['backgrounds']}); clutter: {info['clutter']}"
     )
     return 0
 
@@ -304,6 +378,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "show": cmd_show,
         "import": cmd_import,
         "export": cmd_export,
+        "paste": cmd_paste,
     }
     try:
         cli_common.start_logging(args, PROG)
@@ -314,7 +389,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(str(exc))
     except DatasetError as exc:
         return fail(str(exc).replace("\n", "; "))
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, plugins.UnknownBackendError) as exc:
         return fail(str(exc))
     except KeyboardInterrupt:
         return fail("interrupted")

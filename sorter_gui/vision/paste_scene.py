@@ -4,9 +4,10 @@ before it, and the labels of what can still be seen.
 Placement: a part goes anywhere on the table or, with probability ``touching``, against a part
 already down (at about the sum of their radii, so that they touch or overlap a little). A
 placement is refused (and tried again elsewhere) when it would leave a labelled part under it
-less than ``min_visible`` of its pixels; so no label is ever of a part mostly hidden. A part
-the image's edge cuts is labelled while ``min_visible`` of it lies in the image, and dropped
-otherwise (its pixels stay: the table shows a sliver, as real photos do).
+less than ``min_visible`` of its pixels in the image; so no label is ever of a part mostly
+hidden. A part the image's edge cuts is labelled, by the extent in view, while
+:data:`MIN_IN_IMAGE` of it lies in the image (as a labeller boxes a part at the photo's edge),
+and dropped otherwise (its sliver stays unlabelled).
 
 Labels (the project's dataset format, :mod:`sorter_gui.vision.dataset`): ``bbox`` is the
 visible extent of the part's mask (alpha > 0.5, not covered by a later paste, inside the
@@ -28,6 +29,8 @@ import numpy as np
 
 from sorter_gui.vision.cutouts import Cutout
 
+#: A part the image's edge cuts keeps its label while this share of it is in the image.
+MIN_IN_IMAGE = 0.3
 #: Given the generator and a typical part's long side (pixels), one clutter cut-out.
 ClutterSource = Callable[[np.random.Generator, float], Cutout]
 
@@ -86,7 +89,7 @@ class PastedLabel:
     category: int
     bbox: tuple[float, float, float, float]  # x, y, w, h (COCO pixel edges)
     angle: float | None
-    visible: float  # share of the part's pixels seen
+    visible: float  # share of the part's pixels seen (in the image and not covered)
 
 
 def turned(
@@ -150,7 +153,8 @@ class Table:
         self.top = np.full((height, width), -1, np.int32)
         self.layers: list[Layer] = []
         self.full: list[int] = []  # mask pixels of each layer, in or out of the image
-        self.seen: list[int] = []  # of them, in the image and on top
+        self.inside: list[int] = []  # of them, in the image
+        self.seen: list[int] = []  # of those, on top
 
     def try_lay(self, layer: Layer) -> bool:
         """Lay ``layer`` on top unless it would hide too much of a labelled part under it."""
@@ -169,7 +173,7 @@ class Table:
             if self.layers[index].category < 0:
                 continue  # clutter may be hidden entirely
             left = self.seen[index] - int(hidden[index])
-            if self.visible_share(index) >= self.min_visible > left / self.full[index]:
+            if self.unhidden_share(index) >= self.min_visible > left / self.inside[index]:
                 return False
         for index in np.flatnonzero(hidden):
             self.seen[index] -= int(hidden[index])
@@ -177,19 +181,29 @@ class Table:
         self.top[rows, cols][local] = k  # a view of the window: assigns into ``top``
         self.layers.append(layer)
         self.full.append(full)
+        self.inside.append(int(local.sum()))
         self.seen.append(int(local.sum()))
         return True
 
-    def visible_share(self, index: int) -> float:
-        return self.seen[index] / self.full[index]
+    def unhidden_share(self, index: int) -> float:
+        """The share of a layer's pixels in the image that no later layer covers."""
+        return self.seen[index] / max(self.inside[index], 1)
+
+    def labelled(self, index: int) -> bool:
+        return (
+            self.layers[index].category >= 0
+            and self.unhidden_share(index) >= self.min_visible
+            and self.inside[index] >= MIN_IN_IMAGE * self.full[index]
+        )
 
     def labels(self) -> list[PastedLabel]:
-        """Every labelled layer at least ``min_visible`` seen: its visible extent."""
+        """Every part at least ``min_visible`` unhidden and :data:`MIN_IN_IMAGE` in the image:
+        its visible extent."""
         found: list[PastedLabel] = []
         for index, layer in enumerate(self.layers):
-            share = self.visible_share(index)
-            if layer.category < 0 or share < self.min_visible:
+            if not self.labelled(index):
                 continue
+            share = self.seen[index] / self.full[index]
             ys, xs = np.nonzero(self.top == index)
             if len(xs) == 0:
                 continue
