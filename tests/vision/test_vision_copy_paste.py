@@ -23,7 +23,7 @@ from paste_fixtures import (
 
 from sorter_gui.vision.copy_paste import CopyPasteOptions, write_paste_dataset
 from sorter_gui.vision.cutouts import Cutout, cut_dataset, foreground_mask, mask_axis
-from sorter_gui.vision.dataset import CocoDataset, DatasetError
+from sorter_gui.vision.dataset import CocoDataset, DatasetError, write_image
 from sorter_gui.vision.dataset_cli import main as dataset_main
 from sorter_gui.vision.paste_scene import PasteOptions, Table, paste_table, turned
 from sorter_gui.vision.photometric import CameraLook
@@ -36,6 +36,10 @@ def box_iou(a, b) -> float:
     iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
     inter = ix * iy
     return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def xywh(box) -> tuple[float, float, float, float]:
+    return (box[0], box[1], box[2] - box[0], box[3] - box[1])
 
 
 def xyxy(bbox) -> tuple[float, float, float, float]:
@@ -77,21 +81,19 @@ def test_cut_dataset_cuts_every_whole_part_with_its_axis(tmp_path):
 
 
 def test_parts_at_the_edge_and_on_blank_patches_are_not_cut(tmp_path):
-    dataset = write_dataset(tmp_path / "photos", images=1)
-    blank = np.full((20, 20, 3), 150, np.uint8)
-    image = dataset.read_image(dataset.images[0])
-    image[100:120, 130:150] = blank
-    cv2.imwrite(str(dataset.image_path(dataset.images[0])), image)
-    extra = [
+    image, parts = draw(0)
+    image[100:120, 130:150] = 150  # a blank patch
+    write_image(tmp_path / "photo.png", image)
+    labels = [{"category": p.category, "bbox": xywh(p.box_xyxy)} for p in parts]
+    labels += [
         {"category": 1, "bbox": (0.0, 10.0, 12.0, 12.0)},  # cut by the image's left edge
         {"category": 1, "bbox": (130.0, 100.0, 20.0, 20.0)},  # a label on nothing
     ]
-    dataset.add_image(dataset.images[0].file_name, WIDTH, HEIGHT, extra)
-    dataset.images.pop()
-    for ann in dataset.annotations[-2:]:
-        object.__setattr__(ann, "image_id", dataset.images[0].id)
+    dataset = CocoDataset(root=tmp_path, categories=PARTS)
+    dataset.add_image("photo.png", WIDTH, HEIGHT, labels)
     report = cut_dataset(dataset)
     assert len(report.cutouts) == 3 and report.skipped == 2
+    assert report.part_masks[1][10:22, 0:12].all(), "a part left out is still taken out"
 
 
 def _disc_cutout(category: int, radius: int, colour: tuple[int, int, int]) -> Cutout:
@@ -140,7 +142,7 @@ def test_a_placement_hiding_most_of_a_labelled_part_is_refused():
     assert len(labels) == 1
     (label,) = labels
     assert 0.6 <= label.visible < 0.95
-    x, y, w, h = label.bbox
+    x, _y, w, h = label.bbox
     assert x == pytest.approx(40, abs=1) and x + w == pytest.approx(55, abs=1)
     assert h == pytest.approx(21, abs=1), "the visible extent: full height, cut width"
 

@@ -1,6 +1,7 @@
 """A tiny labelled dataset drawn by hand for the copy-paste tests: a mottled grey table with
 red elongated ellipses (part 0, "pin") and blue discs (part 1, "washer"), each boxed exactly,
-and the true mask of every part kept beside it."""
+and the true mask of every part kept beside it. Imported by name (``tests/`` is on
+``sys.path``, as for ``support``) by the vision and sim copy-paste tests."""
 
 from __future__ import annotations
 
@@ -82,6 +83,6 @@ def axial_gap(a: float, b: float) -> float:
 
 def mask_angle(mask: np.ndarray) -> float:
     ys, xs = np.nonzero(mask)
-    values, vectors = np.linalg.eigh(np.cov(np.column_stack([xs, ys]).astype(float), rowvar=False))
+    _values, vectors = np.linalg.eigh(np.cov(np.column_stack([xs, ys]).astype(float), rowvar=False))
     dx, dy = vectors[:, 1]
     return math.degrees(math.atan2(-dy, dx)) % 180.0
