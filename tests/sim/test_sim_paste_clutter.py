@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import tomllib
+from importlib.metadata import EntryPoint
+from pathlib import Path
+
 import numpy as np
 import pytest
 from paste_fixtures import write_dataset
@@ -48,3 +52,10 @@ def test_strangers_are_drawn_on_the_table_but_never_labelled(tmp_path):
         not np.array_equal(parts_only.read_image(a), cluttered.read_image(b))
         for a, b in zip(parts_only.images, cluttered.images, strict=True)
     )
+
+
+def test_the_declared_entry_point_names_the_clutter_factory():
+    project = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    value = project["project"]["entry-points"]["sorter_gui.dataset_renderers"]["strangers"]
+    point = EntryPoint("strangers", value, "sorter_gui.dataset_renderers")
+    assert point.load() is stranger_clutter
