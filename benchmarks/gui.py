@@ -1,12 +1,16 @@
 """The operator window during a simulated job; prints a markdown table.
 
     .venv/bin/python benchmarks/gui.py [--parts 10] [--time-scale 1.0] [--fps 17]
-        [--opcua-clients 20]
+        [--detector diffddet] [--opcua-clients 20]
 
 The real window (offscreen) on the real simulated cell: 2448x2050 camera frames at 17 fps, live
 detection on, a whole sorting job started from the Start button. Measured:
 
 - frames shown per second by the live view, against frames delivered by the camera;
+- live detections shown per second: results of the live detector (the classical one, or with
+  ``--detector diffddet`` the shipped DiffDDet, on ONNX Runtime when its export and
+  onnxruntime are there) that the window received and handed to its overlay, and the
+  detector's own p50 seconds per frame;
 - event-loop lag: how late a zero-timer posted every 2 ms runs (p50 / p99 / max, uniform
   in time);
 - the paper's GA and the NN-seeded GA that the window runs on the job's parts in the planner
@@ -78,6 +82,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=int, default=2448)
     p.add_argument("--height", type=int, default=2050)
     p.add_argument(
+        "--detector",
+        choices=("classic", "diffddet"),
+        default="classic",
+        help="the live and the job's detector (diffddet: the shipped model)",
+    )
+    p.add_argument(
         "--switch-interval",
         type=float,
         default=None,
@@ -110,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
         fps=args.fps,
         width=args.width,
         height=args.height,
+    )
+    config = config.model_copy(
+        update={"detector": config.detector.model_copy(update={"kind": args.detector})}
     )
     if args.opcua_clients:
         # deferred: asyncua only for a served cell, as sorter-gui --opcua does
@@ -209,6 +222,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         services.planner.all_done.connect(lambda _r: ga.__setitem__("ended", time.monotonic()))
         shown0, camera0 = window.view.frames_shown, services.camera._worker.meter
+        detections0 = window.view.live_detections_shown
+        latencies: list[float] = []
+        services.detector.result_ready.connect(lambda r: latencies.append(r.latency_s))
         grabbed0 = _grabbed(services)
         t0 = time.monotonic()
         measuring[0] = True
@@ -227,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         measuring[0] = False
         del camera0
         shown = window.view.frames_shown - shown0
+        detections_shown = window.view.live_detections_shown - detections0
         delivered = received[0]
         grabbed = _grabbed(services) - grabbed0
         summary = done[0]
@@ -274,6 +291,19 @@ def main(argv: list[str] | None = None) -> int:
         ("frames shown / s", f"{shown / wall:.1f}", f"all ({args.fps:g})"),
         ("frames shown / delivered / produced", f"{shown} / {delivered} / {grabbed}", ""),
         (
+            f"live detections shown / s ({services.detector.detector.name}"
+            f"{_runtime(services.detector.detector)})",
+            f"{detections_shown / wall:.1f}",
+            ">= 15",
+        ),
+        (
+            "live detection p50 / p90 (ms per frame, in the detector thread)",
+            f"{1000 * percentile(latencies, 50):.0f} / {1000 * percentile(latencies, 90):.0f}"
+            if latencies
+            else "n/a",
+            "",
+        ),
+        (
             "simulated-frame render in the camera thread p50 / p90 (ms)",
             f"{1000 * percentile(render_s, 50):.0f} / {1000 * percentile(render_s, 90):.0f}",
             "",
@@ -314,6 +344,11 @@ def main(argv: list[str] | None = None) -> int:
     for name, value, target in rows:
         print(f"| {name} | {value} | {target} |")
     return 0
+
+
+def _runtime(detector) -> str:
+    runtime = getattr(detector, "runtime", None)
+    return f" on {runtime}" if runtime else ""
 
 
 def _grabbed(services) -> int:

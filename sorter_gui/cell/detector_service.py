@@ -1,8 +1,11 @@
 """The detector service: runs on the latest frame only, in its own thread.
 
-``submit`` (any thread) replaces the pending frame; at most one wake-up is queued, so a slow
-detector skips frames instead of building a backlog. The job's own detections go through
-``detect_now`` in the job thread, serialised with the live ones by one lock.
+Every camera frame is offered (``submit``, from any thread: the camera's grab thread); it
+replaces the pending one, and at most one wake-up is queued. So the detector runs back to back
+on the newest frame, as fast as it goes and never faster than the camera: a detector quicker
+than the camera detects every frame, a slower one skips the frames that came while it worked
+instead of building a backlog. The job's own detections go through ``detect_now`` in the job
+thread, serialised with the live ones by one lock.
 """
 
 from __future__ import annotations
@@ -43,7 +46,8 @@ class DetectWorker(QObject):
         self._scheduled = False
         self._lock = threading.Lock()
         self._wake.connect(self._process)
-        self.skipped = 0
+        self.skipped = 0  # frames replaced before the detector got to them
+        self.detected = 0  # frames detected
 
     def submit(self, frame: Frame) -> None:
         with self._lock:
@@ -70,6 +74,7 @@ class DetectWorker(QObject):
             log.exception("live detection failed")
             self.error.emit(f"detector: {exc}")
             return
+        self.detected += 1
         self.result_ready.emit(
             DetectionResult(
                 frame.frame_id, frame.timestamp_s, tuple(detections), time.monotonic() - t0
@@ -81,15 +86,9 @@ class DetectorService(QObject):
     result_ready = Signal(object)
     error = Signal(str)
 
-    def __init__(
-        self, detector: Detector, max_rate_hz: float | None = 4.0, parent: QObject | None = None
-    ) -> None:
+    def __init__(self, detector: Detector, parent: QObject | None = None) -> None:
         super().__init__(parent)
         self.detector = detector
-        # live overlays need a few updates a second, not every frame: the CPU goes to the
-        # camera and the window instead (None: as fast as the detector goes)
-        self._min_interval_s = 0.0 if not max_rate_hz else 1.0 / max_rate_hz
-        self._last_submit = 0.0
         self._lock = threading.Lock()
         self._worker: DetectWorker | None = None
         self._thread: QThread | None = None
@@ -116,13 +115,8 @@ class DetectorService(QObject):
     @Slot(object)
     def submit(self, frame: Frame) -> None:
         """Offer a frame for live detection (thread-safe; stale pending frames are dropped)."""
-        if not self.live or self._worker is None:
-            return
-        now = time.monotonic()
-        if now - self._last_submit < self._min_interval_s:
-            return
-        self._last_submit = now
-        self._worker.submit(frame)
+        if self.live and self._worker is not None:
+            self._worker.submit(frame)
 
     @Slot(object)
     def _on_result(self, result: DetectionResult) -> None:

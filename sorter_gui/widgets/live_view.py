@@ -15,6 +15,7 @@ from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView
 from sorter_gui.cell.frames import Preview, RateMeter
 from sorter_gui.cell.job_events import PickOutcome, PlannedRound
 from sorter_gui.cell.tasks import PickTask
+from sorter_gui.vision.detection import Detection
 from sorter_gui.widgets.overlays import DetectionLayer, PlanLayer
 
 
@@ -39,6 +40,7 @@ class LiveView(QGraphicsView):
         self._frame_size: tuple[int, int] | None = None
         self._user_zoomed = False
         self.frames_shown = 0
+        self.live_detections_shown = 0  # live detection results handed to the overlay
         self.last_frame_id = -1
         self.meter = RateMeter()
         self._timer = QTimer(self)
@@ -53,6 +55,11 @@ class LiveView(QGraphicsView):
 
     def stop(self) -> None:
         self._timer.stop()
+
+    def show_live_detections(self, detections: Sequence[Detection]) -> None:
+        """The live detector's latest result onto the overlay (repainted with the view)."""
+        self.detection_layer.set_detections(detections)
+        self.live_detections_shown += 1
 
     # the job's events (slots of this QObject, so Qt queues them to the GUI thread)
 

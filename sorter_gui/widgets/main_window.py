@@ -185,7 +185,7 @@ class MainWindow(QMainWindow):
     @Slot(object)
     def on_live_detections(self, result: DetectionResult) -> None:
         if self.live_detections:
-            self.view.detection_layer.set_detections(result.detections)
+            self.view.show_live_detections(result.detections)
 
     # --- job ----------------------------------------------------------------------------
 

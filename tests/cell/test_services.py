@@ -10,16 +10,18 @@ os.environ.setdefault("PYLON_CAMEMU", "1")  # pypylon's emulated camera, before 
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from sorter_gui.cell.arm_service import ArmService
+from sorter_gui.cell.backends import build_cell
 from sorter_gui.cell.camera_service import CameraService
 from sorter_gui.cell.detector_service import DetectorService
 from sorter_gui.cell.planner_service import PlannerService
 from sorter_gui.config import PlannerConfig
 from sorter_gui.domain.arm import ArmError, ArmStopped, GripperState, PickParams, Pose
 from sorter_gui.planning import PlanItem, PlanProblem
-from sorter_gui.sim.cell_config import pick_seconds
+from sorter_gui.sim.cell_config import pick_seconds, sim_config
 from sorter_gui.vision.detection import Detector
 
 
@@ -66,7 +68,7 @@ class SlowDetector(Detector):
 
 def test_detector_runs_on_the_latest_frame_only(qtbot, parts, camera, config):
     slow = SlowDetector(parts.detector, delay_s=0.3)
-    detector = DetectorService(slow, max_rate_hz=None)
+    detector = DetectorService(slow)
     results = []
     detector.result_ready.connect(results.append)
     camera.add_frame_listener(detector.submit)
@@ -82,6 +84,84 @@ def test_detector_runs_on_the_latest_frame_only(qtbot, parts, camera, config):
         ids = [r.frame_id for r in results]
         assert ids == sorted(ids)
     finally:
+        detector.stop()
+
+
+class GatedDetector(Detector):
+    """The real classical detector that waits at the gate before each frame, recording what it
+    was given."""
+
+    def __init__(self, inner: Detector) -> None:
+        self.inner = inner
+        self.seen: list[np.ndarray] = []
+        self.started = threading.Semaphore(0)
+        self.gate = threading.Semaphore(0)
+
+    def detect(self, image):
+        self.seen.append(image)
+        self.started.release()
+        assert self.gate.acquire(timeout=30), "the test never opened the gate"
+        return self.inner.detect(image)
+
+
+def test_a_busy_detector_takes_the_newest_frame_and_queues_none(qtbot, parts):
+    parts.camera.open()
+    try:
+        frames = [parts.camera.grab() for _ in range(6)]
+    finally:
+        parts.camera.close()
+    gated = GatedDetector(parts.detector)
+    detector = DetectorService(gated)
+    results = []
+    detector.result_ready.connect(results.append)
+    detector.start()
+    try:
+        detector.submit(frames[0])
+        assert gated.started.acquire(timeout=10)  # busy on frame 0 from here on
+        for f in frames[1:]:
+            detector.submit(f)  # the camera goes on while the detector works
+        gated.gate.release()
+        assert gated.started.acquire(timeout=10)  # the next frame it takes is the newest
+        gated.gate.release()
+        qtbot.waitUntil(lambda: len(results) == 2, timeout=10_000)
+        assert [r.frame_id for r in results] == [frames[0].frame_id, frames[-1].frame_id]
+        assert gated.seen[1] is frames[-1].image
+        assert detector._worker.skipped == len(frames) - 2
+        qtbot.wait(200)  # nothing else was queued behind them
+        assert len(gated.seen) == 2 and len(results) == 2
+    finally:
+        gated.gate.release(10)
+        detector.stop()
+
+
+def test_live_detection_follows_a_camera_faster_than_the_old_cap(qtbot, tmp_path):
+    """A detector quicker than the camera detects every frame (the service once capped it at
+    4 per second); every frame is detected once or dropped, in order."""
+    config = sim_config(tmp_path / "jobs.sqlite", fps=20.0, width=320, height=256)
+    cell = build_cell(config)
+    camera = CameraService(cell.camera, preview_width=320)
+    detector = DetectorService(cell.detector)
+    results = []
+    detector.result_ready.connect(results.append)
+    camera.add_frame_listener(detector.submit)
+    detector.start()
+    camera.start()
+    try:
+        qtbot.waitUntil(lambda: len(results) >= 2, timeout=15_000)
+        first = results[-1]
+        qtbot.wait(2000)
+        last = results[-1]
+        rate = (len(results) - results.index(first) - 1) / (last.timestamp_s - first.timestamp_s)
+        assert rate > 4.0, f"{rate:.1f} detections per second"
+        ids = [r.frame_id for r in results]
+        assert ids == sorted(set(ids))
+        worker = detector._worker
+        camera.stop()
+        qtbot.waitUntil(lambda: worker.detected == len(results), timeout=10_000)
+        # each delivered frame was detected or replaced by a newer one: no backlog
+        assert worker.detected + worker.skipped <= ids[-1] + 1
+    finally:
+        camera.stop()
         detector.stop()
 
 
