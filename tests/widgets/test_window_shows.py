@@ -217,6 +217,19 @@ def test_labels_of_touching_parts_do_not_overprint_each_other(qtbot, window, cel
     assert "direction" in labels[0].toolTip() and "score 0.90" in labels[0].toolTip()
 
 
+def test_the_live_view_shows_the_live_detectors_results_as_they_come(
+    qtbot, window, services, cell_config
+):
+    view = window.view
+    qtbot.waitUntil(lambda: view.live_detections_shown >= 3, timeout=frame_timeout(cell_config))
+    assert len(view.detection_layer.detections) >= cell_config.sim.parts
+    window.live_detections = False  # switched off: results arrive but are not shown
+    shown = view.live_detections_shown
+    detected = services.detector._worker.detected
+    qtbot.waitUntil(lambda: services.detector._worker.detected >= detected + 2)
+    assert view.live_detections_shown == shown
+
+
 def test_the_status_bar_names_the_detector_and_the_frame_size(qtbot, window, services, cell_config):
     qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
     window.update_status()
