@@ -41,6 +41,13 @@ class ModelConfig(StrictModel):
     dim_dynamic: int = Field(32, ge=4)
     pooler_resolution: int = Field(7, ge=2)
     pooler_canonical_size: float = Field(224.0, gt=0)
+    pooler_sampling_ratio: int = Field(
+        2,
+        ge=1,
+        le=4,
+        description="RoIAlign samples per bin side (an inference setting like the proposal "
+        "count; 1 reads each bin's centre: a quarter of the pooling's work)",
+    )
     num_proposals: int = Field(100, ge=1, le=5000)
     # diffusion
     timesteps: int = Field(1000, ge=10)

@@ -5,10 +5,13 @@ differ from training (DiffusionDet's "dynamic boxes"); ``--proposals`` stores th
 Nor has the network a fixed input size: ``--input WxH`` stores the size frames are letterboxed
 to at inference (a model trained with scale variety may find small parts better a little
 larger than it was trained at; measure it on validation data first). The training size stays
-in the file's notes.
+in the file's notes. ``--sampling-ratio N`` stores how many points per side RoIAlign reads in
+each bin (trained at 2; 1, the bin's centre, is a quarter of the pooling's work: measure it on
+validation data too).
 
     python -m sorter_gui.vision.diffddet.export RUN/best.pt resources/models/diffddet.pt \
-        [--proposals 150] [--input 560x448] [--description TEXT] [--refiner refiner.pt]
+        [--proposals 150] [--input 560x448] [--sampling-ratio 1] [--description TEXT]
+        [--refiner refiner.pt]
 
 ``--refiner`` puts an angle refiner (``python -m sorter_gui.vision.angle_refiner_train``) into
 the same file, so the detector reads each part's angle again from the frame's pixels.
@@ -44,12 +47,15 @@ def export_checkpoint(
     description: str | None = None,
     refiner: str | Path | None = None,
     input_size: tuple[int, int] | None = None,
+    sampling_ratio: int | None = None,
 ) -> Path:
     payload = read_checkpoint(src)
     cfg = model_config_of(payload, src)
     trained_input = [cfg.input_width, cfg.input_height]
     if num_proposals is not None:
         cfg = cfg.model_copy(update={"num_proposals": num_proposals})
+    if sampling_ratio is not None:
+        cfg = cfg.model_copy(update={"pooler_sampling_ratio": sampling_ratio})
     if input_size is not None:
         cfg = ModelConfig.model_validate(
             {**cfg.model_dump(), "input_width": input_size[0], "input_height": input_size[1]}
@@ -61,6 +67,9 @@ def export_checkpoint(
     meta.setdefault("exported_from", str(src))
     meta.setdefault("trained_proposals", int(payload["model_config"].get("num_proposals", 0)))
     meta.setdefault("trained_input", trained_input)
+    meta.setdefault(
+        "trained_sampling_ratio", int(payload["model_config"].get("pooler_sampling_ratio", 2))
+    )
     if description:
         meta["description"] = description
     extra = {}
@@ -104,16 +113,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--input", type=input_size, default=None, metavar="WxH", help="input size at inference"
     )
+    ap.add_argument(
+        "--sampling-ratio", type=int, default=None, help="RoIAlign samples per bin side (1-4)"
+    )
     ap.add_argument("--description", default=None)
     ap.add_argument("--refiner", type=Path, default=None, help="angle refiner file to include")
     args = ap.parse_args(argv)
     if args.proposals is not None and args.proposals < 1:
         print("export: --proposals must be at least 1", file=sys.stderr)
         return 2
+    if args.sampling_ratio is not None and not 1 <= args.sampling_ratio <= 4:
+        print(f"export: --sampling-ratio {args.sampling_ratio}: expected 1 to 4", file=sys.stderr)
+        return 2
     try:
         path = export_checkpoint(
-            args.src, args.dst, args.proposals, args.description, args.refiner, args.input
-        )
+            args.src, args.dst, args.proposals, args.description, args.refiner, args.input,
+            args.sampling_ratio,
+        )  # fmt: skip
     except CheckpointError as exc:
         print(f"export: {exc}", file=sys.stderr)
         return 2

@@ -27,7 +27,8 @@ CLASS_TENSORS = ("class_logits.weight", "class_logits.bias")
 
 def finetune_model_config(path: str | Path) -> ModelConfig:
     """The ``[model]`` of a fine-tuning run from the checkpoint at ``path``: its network with
-    the proposals and input size it was trained at (``export`` may set others for inference)."""
+    the proposals, input size and RoIAlign sampling it was trained at (``export`` may set others
+    for inference)."""
     payload = read_checkpoint(path)
     cfg = model_config_of(payload, path)
     update: dict[str, Any] = {"parts": None}
@@ -38,6 +39,9 @@ def finetune_model_config(path: str | Path) -> ModelConfig:
     size = meta.get("trained_input")
     if isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) for v in size):
         update["input_width"], update["input_height"] = size
+    ratio = meta.get("trained_sampling_ratio")
+    if isinstance(ratio, int) and ratio > 0:
+        update["pooler_sampling_ratio"] = ratio
     return ModelConfig.model_validate({**cfg.model_dump(), **update})
 
 

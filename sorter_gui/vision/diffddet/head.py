@@ -164,7 +164,11 @@ class DynamicHead(nn.Module):
         super().__init__()
         d = cfg.hidden_dim
         self.d = d
-        self.pooler = LevelPooler(cfg.pooler_resolution, canonical_size=cfg.pooler_canonical_size)
+        self.pooler = LevelPooler(
+            cfg.pooler_resolution,
+            sampling_ratio=cfg.pooler_sampling_ratio,
+            canonical_size=cfg.pooler_canonical_size,
+        )
         self.time_mlp = nn.Sequential(nn.Linear(d, 4 * d), nn.GELU(), nn.Linear(4 * d, 4 * d))
         self.stages = nn.ModuleList(HeadStage(cfg) for _ in range(cfg.num_stages))
         self._init_parameters(cfg)

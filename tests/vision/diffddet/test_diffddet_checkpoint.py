@@ -162,6 +162,14 @@ def test_export_sets_the_inference_input_and_a_fine_tune_trains_at_the_trained_o
     meta = read_checkpoint(again)["meta"]
     assert meta["trained_input"] == trained and meta["exported_from"] == str(path)
     assert meta["trained_proposals"] == model.cfg.num_proposals
+    # RoIAlign's sampling is an inference setting too: a fine-tune trains as it was trained
+    centre = tmp_path / "centre.pt"
+    assert export_main([str(path), str(centre), "--sampling-ratio", "1"]) == 0
+    detector = load_detector(centre, score_threshold=0.0)
+    assert detector.model.head.pooler.sampling_ratio == 1
+    assert read_checkpoint(centre)["meta"]["trained_sampling_ratio"] == 2
+    assert finetune_model_config(centre).pooler_sampling_ratio == 2
+    assert export_main([str(path), str(centre), "--sampling-ratio", "0"]) == 2
     for bad in ("128", "128x", "axb", "16x80", "128x99999"):
         with pytest.raises(SystemExit):
             export_main([str(path), str(dst), "--input", bad])

@@ -87,6 +87,20 @@ def test_export_cli_writes_the_graphs_and_the_exported_path_agrees(
     assert set(fast.last_timings) >= {"backbone", "head", "letterbox"}
 
 
+def test_the_exported_head_pools_as_eager_with_one_sample_per_bin(
+    tmp_path: Path, tiny_cfg: ModelConfig
+) -> None:
+    torch.manual_seed(1)
+    cfg = tiny_cfg.model_copy(update={"angle_head": True, "pooler_sampling_ratio": 1})
+    model = save_checkpoint(tmp_path / "centre.pt", DiffDDet(cfg), {})
+    assert train_main(["export", "--format", "onnx", str(model)]) == 0
+    eager = load_detector(model, score_threshold=0.0, runtime="torch")
+    fast = load_detector(model, score_threshold=0.0, runtime="onnxruntime")
+    assert fast.model.head.pooler.sampling_ratio == 1
+    for frame in frames():
+        assert_same(eager.detect(frame), fast.detect(frame))
+
+
 def test_a_stale_or_missing_export_falls_back_to_eager(tiny_model: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no export beside it"):
         load_detector(tiny_model, runtime="onnxruntime")
