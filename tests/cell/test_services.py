@@ -141,8 +141,9 @@ def test_live_detection_follows_a_camera_faster_than_the_old_cap(qtbot, tmp_path
     cell = build_cell(config)
     camera = CameraService(cell.camera, preview_width=320)
     detector = DetectorService(cell.detector)
-    results = []
+    results, delivered = [], []
     detector.result_ready.connect(results.append)
+    camera.add_frame_listener(lambda frame: delivered.append(frame.frame_id))
     camera.add_frame_listener(detector.submit)
     detector.start()
     camera.start()
@@ -157,9 +158,10 @@ def test_live_detection_follows_a_camera_faster_than_the_old_cap(qtbot, tmp_path
         assert ids == sorted(set(ids))
         worker = detector._worker
         camera.stop()
-        qtbot.waitUntil(lambda: worker.detected == len(results), timeout=10_000)
-        # each delivered frame was detected or replaced by a newer one: no backlog
-        assert worker.detected + worker.skipped <= ids[-1] + 1
+        # each delivered frame was detected once or replaced by a newer one: no backlog
+        qtbot.waitUntil(lambda: worker.detected + worker.skipped == len(delivered), timeout=10_000)
+        qtbot.waitUntil(lambda: len(results) == worker.detected, timeout=10_000)
+        assert [r.frame_id for r in results] == sorted({r.frame_id for r in results})
     finally:
         camera.stop()
         detector.stop()
