@@ -357,6 +357,11 @@ class ServiceArmLane:
             lambda arm: arm.pick_and_place(pick, drop, params), "pick", operator=False
         ).result(self._timeout_s)
 
+    def push(self, start: Pose, end: Pose, approach_z_mm: float) -> None:
+        self._service.call(
+            lambda arm: arm.push(start, end, approach_z_mm), "push", operator=False
+        ).result(self._timeout_s)
+
     def pose(self) -> Pose:
         return self._service.call(lambda arm: arm.pose(), "pose", operator=False).result(
             self._timeout_s

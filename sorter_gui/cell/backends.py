@@ -22,6 +22,7 @@ from sorter_gui.calibration.store import (
     load_calibration,
 )
 from sorter_gui.cell.cell_catalogue import CellCatalogue, cell_catalogue
+from sorter_gui.cell.grasp_room import RoomSettings
 from sorter_gui.cell.job import JobSettings
 from sorter_gui.cell.tasks import Point3
 from sorter_gui.config import AppConfig, ConfigError
@@ -38,6 +39,7 @@ from sorter_gui.hardware.backend import (
 )
 from sorter_gui.hardware.camera import Camera
 from sorter_gui.hardware.camera_factory import make_camera
+from sorter_gui.planning.grasp_clearance import JawGeometry
 from sorter_gui.vision.detection import Detector
 from sorter_gui.vision.detector_backends import detector_backend, model_file
 
@@ -261,6 +263,21 @@ def job_settings(config: AppConfig, mapping: PlanarMapping, parts: CellCatalogue
         min_angle_confidence=config.job.min_angle_confidence,
         relooks=config.job.relooks,
         config_snapshot=config.model_dump(mode="json"),
+        room=room_settings(config),
+        max_pushes=config.job.singulation_pushes,
+    )
+
+
+def room_settings(config: AppConfig) -> RoomSettings:
+    """How the job judges a grasp's room: the jaws of ``[arm]``, the arm's limits, the
+    detector's operating score, the grasp tolerance and foreground test of ``[job]``."""
+    arm = config.arm
+    return RoomSettings(
+        jaws=JawGeometry(arm.jaw_width_mm, arm.jaw_thickness_mm, arm.jaw_opening_mm),
+        limits=arm.limits.build(),
+        operating_score=config.detector.score_threshold,
+        tolerance_deg=config.job.grasp_tolerance_deg,
+        foreground=config.job.foreground_check,
     )
 
 

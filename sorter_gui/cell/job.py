@@ -31,8 +31,10 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from sorter_gui.cell.grasp_room import TableLook
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_events import JobEvents, PickOutcome, PlannedRound, subscribe
+from sorter_gui.cell.job_looks import Looker, left_parts, stranger_entry
 from sorter_gui.cell.job_picking import RoundPicker
 from sorter_gui.cell.job_recorder import JobRecorder
 from sorter_gui.cell.job_settings import (
@@ -43,10 +45,11 @@ from sorter_gui.cell.job_settings import (
     JobSettings,
     PlanFn,
 )
+from sorter_gui.cell.job_singulate import Singulator
 from sorter_gui.cell.job_tally import JobTally, settled_counts, status_counts
 from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.records import JobRecords
-from sorter_gui.cell.tasks import PickTask, tasks_from_detections
+from sorter_gui.cell.tasks import PickTask
 from sorter_gui.domain.arm import ArmError
 from sorter_gui.domain.states import JobEventKind, JobState, PickStatus, RoundKind
 from sorter_gui.hardware.camera import CameraError, Frame
@@ -98,6 +101,11 @@ class SortJob:
             self.tally,
             self.events,
         )
+        self._singulator = Singulator(settings, arm, self.control, self.recorder, self.tally)
+        self._looker = Looker(
+            settings.mapping, settings.bins, settings.grip_z_mm, settings.part_names, settings.room
+        )
+        self._strangers_noted: set[tuple[int, int]] = set()
         self.summary: dict[str, Any] = {}
 
     # --- control (any thread) ----------------------------------------------------------
@@ -183,56 +191,70 @@ class SortJob:
         found: list[PickTask] = []
         remaining: list[PickTask] = []
         path = {"planned": 0.0, "detection_order": 0.0}
-        rounds = 0
+        rounds = retries = deferred_rounds = 0
         control, recorder = self.control, self.recorder
+        look: TableLook | None = None
+        frame: Frame | None = None
         try:
             recorder.open(self._resume_id, self.settings.config_snapshot)
             start_pose = self._arm.pose()
             here = (start_pose.x, start_pose.y)
             frame = self._timed(JobState.CAPTURING, lambda: self._capture_frame(time.monotonic()))
-            remaining = self._timed(JobState.DETECTING, lambda: self._tasks(frame, 0))
+            look = self._timed(JobState.DETECTING, lambda: self._look(frame, 0))
+            remaining = [p.task for p in look.parts]
             recorder.round(0, RoundKind.DETECT, frame, remaining)
+            self._note_strangers(look)
             if self._resume_id is not None:
                 recorder.settle(remaining, self.settings.resume_radius_mm)
                 self.events.resumed.emit(self.job_id, self.session, tuple(self.settled))
             found = list(remaining)
             self.events.detected.emit(0, frame, tuple(found))
+            self.events.looked.emit(0, frame, look)
             self.tally.found(len(found))
             log.info("found %d parts", len(found))
             while remaining:
+                pickable = look.free
+                if retries > self.settings.max_retries:  # the reject round
+                    reject = self.settings.reject_bin
+                    pickable = [t.to_reject_bin(reject) for t in pickable]  # type: ignore[arg-type]
+                    why = f"round {rounds}: {len(pickable)} part(s) given up, into the reject bin"
+                    log.info(why)
+                    recorder.note(JobEventKind.REJECTED, why)
+                if not pickable:
+                    push = None if self._singulator.spent else self._singulator.plan(look)
+                    if push is None:
+                        break  # only deferred parts, and no push frees one: a person's turn
+                    self._singulator.push(push)
+                    frame, look, remaining = self._fresh_look(rounds)
+                    continue
+                deferred = len(look.deferred)
                 planned = self._timed(
                     JobState.PLANNING,
-                    lambda r=rounds, t=remaining, h=here: self._plan_round(r, t, h),
+                    lambda r=rounds, t=pickable, h=here: self._plan_round(r, t, h),
                 )
                 if rounds == 0:
                     path["planned"] = planned.length_mm
                     path["detection_order"] = planned.detection_order_mm
-                picked = self._picker.pick_round(rounds, planned.ordered)
+                picked = self._picker.pick_round(
+                    rounds, planned.ordered, last=retries >= self.settings.max_retries
+                )
                 if picked:
                     last = picked[-1]
                     here = (last.task.drop[0], last.task.drop[1])
-                after = time.monotonic()
-                frame = self._timed(JobState.CAPTURING, lambda a=after: self._capture_frame(a))
-                remaining = self._timed(
-                    JobState.VERIFYING, lambda f=frame, r=rounds: self._tasks(f, r + 1)
-                )
-                recorder.round(rounds + 1, RoundKind.VERIFY, frame, remaining)
-                self.events.verified.emit(rounds, frame, tuple(remaining))
+                frame, look, remaining = self._fresh_look(rounds, verify=True)
                 self._picker.grade(picked, remaining)
-                if not remaining or rounds >= self.settings.last_round:
+                if not remaining:
                     break
+                if deferred and deferred_rounds < self.settings.max_deferred_rounds:
+                    deferred_rounds += 1  # parts waited for their neighbours: not a retry
+                elif retries >= self.settings.last_round:
+                    break
+                else:
+                    retries += 1
                 rounds += 1
-                if rounds > self.settings.max_retries:  # the reject round
-                    reject = self.settings.reject_bin
-                    remaining = [t.to_reject_bin(reject) for t in remaining]  # type: ignore[arg-type]
-                    why = f"round {rounds}: {len(remaining)} part(s) given up, into the reject bin"
-                    log.info(why)
-                    recorder.note(JobEventKind.REJECTED, why)
             recorder.flush()
             if remaining:
-                control.set_state(
-                    JobState.DONE, f"{len(remaining)} part(s) left after {rounds} retry round(s)"
-                )
+                self._needs_operator(frame, look, rounds, retries)
             else:
                 rejected = self.tally.counts.rejected
                 note = f" ({rejected} part(s) in the reject bin)" if rejected else ""
@@ -259,10 +281,58 @@ class SortJob:
             "session": self.session,
             "settled": settled_counts(self.settled),
             "job_picks": status_counts(recorder.statuses),
+            "obstacles": [] if look is None else [stranger_entry(s) for s in look.strangers],
+            "pushes": list(self._singulator.tried),
         }
+        if self.state is JobState.NEEDS_OPERATOR and look is not None and frame is not None:
+            self.summary["left"] = left_parts(look)
+            self.summary["left_frame"] = {"round": rounds + 1, "frame_id": frame.frame_id}
         recorder.close(self.state, self.summary, self.settings.retry_interval_s)
         self.events.finished.emit(self.summary)
         return self.summary
+
+    def _fresh_look(
+        self, round: int, verify: bool = False
+    ) -> tuple[Frame, TableLook, list[PickTask]]:
+        """A new frame and its look, on record as the frame round + 1 is planned from."""
+        after = time.monotonic()
+        frame = self._timed(JobState.CAPTURING, lambda: self._capture_frame(after))
+        look = self._timed(JobState.VERIFYING, lambda: self._look(frame, round + 1))
+        remaining = [p.task for p in look.parts]
+        self.recorder.round(round + 1, RoundKind.VERIFY, frame, remaining)
+        self._note_strangers(look)
+        if verify:
+            self.events.verified.emit(round, frame, tuple(remaining))
+        self.events.looked.emit(round + 1, frame, look)
+        return frame, look, remaining
+
+    def _note_strangers(self, look: TableLook) -> None:
+        for stranger in look.strangers:
+            key = (round(stranger.footprint.centre[0]), round(stranger.footprint.centre[1]))
+            if key in self._strangers_noted:
+                continue
+            self._strangers_noted.add(key)
+            self.recorder.note(
+                JobEventKind.OBSTACLE,
+                f"{stranger.id} at ({key[0]}, {key[1]}) mm: an obstacle, never picked "
+                f"({stranger.why})",
+            )
+
+    def _needs_operator(
+        self, frame: Frame | None, look: TableLook | None, rounds: int, retries: int
+    ) -> None:
+        left = [] if look is None else left_parts(look)
+        counts: dict[str, int] = {}
+        for entry in left:
+            counts[entry["reason"]] = counts.get(entry["reason"], 0) + 1
+        why = ", ".join(f"{n} {r}" for r, n in counts.items())
+        reason = (
+            f"{len(left)} part(s) left after {rounds} round(s), {retries} retry round(s): {why}"
+        )
+        self.recorder.note(JobEventKind.NEEDS_OPERATOR, reason)
+        if frame is not None:
+            self.events.needs_operator.emit(frame, tuple(left))
+        self.control.set_state(JobState.NEEDS_OPERATOR, reason)
 
     def _capture_frame(self, after: float) -> Frame:
         return self.control.wait_out(
@@ -276,15 +346,10 @@ class SortJob:
     # --- detection, planning ----------------------------------------------------------
 
     def _tasks(self, frame: Frame, round: int) -> list[PickTask]:
-        detections = self._detect(frame.image)
-        return tasks_from_detections(
-            detections,
-            self.settings.mapping,
-            self.settings.bins,
-            self.settings.grip_z_mm,
-            id_prefix=f"r{round}p",
-            names=self.settings.part_names,
-        )
+        return [p.task for p in self._look(frame, round).parts]
+
+    def _look(self, frame: Frame, round: int) -> TableLook:
+        return self._looker.look(self._detect(frame.image), frame.image, f"r{round}p")
 
     def _plan_round(
         self, round: int, tasks: Sequence[PickTask], here: tuple[float, float]

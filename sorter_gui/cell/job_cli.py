@@ -54,6 +54,10 @@ class DirectArm:
         with self._lock:
             self.arm.pick_and_place(pick, drop, params)
 
+    def push(self, start: Pose, end: Pose, approach_z_mm: float) -> None:
+        with self._lock:
+            self.arm.push(start, end, approach_z_mm)
+
     def pose(self) -> Pose:
         with self._lock:
             return self.arm.pose()

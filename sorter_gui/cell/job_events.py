@@ -91,6 +91,9 @@ class JobEvents(SignalGroup):
     pick_changed = Signal(PickOutcome)
     counts_changed = Signal(JobCounts)
     verified = Signal(int, Frame, tuple)  # round, frame, the tasks still on the table
+    # round, frame, the look sorted out (grasp_room.TableLook: parts' room, strangers)
+    looked = Signal(int, Frame, object)
+    needs_operator = Signal(Frame, tuple)  # the last frame, each part left (a dict) and why
     resumed = Signal(int, int, tuple)  # job id, session, the earlier attempts settled
     finished = Signal(dict)  # the summary
 

@@ -16,6 +16,7 @@ from sorter_gui.cell.job_recorder import JobRecorder
 from sorter_gui.cell.job_settings import ArmLane, Capture, JobCancelled, JobSettings
 from sorter_gui.cell.job_tally import JobTally
 from sorter_gui.cell.tasks import PickTask, remaining_near
+from sorter_gui.domain.angles import wrap_degrees
 from sorter_gui.domain.arm import (
     ArmAlarm,
     ArmError,
@@ -59,7 +60,13 @@ class RoundPicker:
         self.recorder.pick(outcome)
         self.events.pick_changed.emit(outcome)
 
-    def pick_round(self, round: int, ordered: Sequence[PickTask]) -> list[PickOutcome]:
+    def pick_round(
+        self, round: int, ordered: Sequence[PickTask], last: bool | None = None
+    ) -> list[PickOutcome]:
+        """Pick ``ordered``; ``last``: the retries are spent (an uncertain angle is grasped at
+        the best look; default: ``round`` is the last retry)."""
+        if last is None:
+            last = round >= self.settings.max_retries
         control = self.control
         control.check()
         control.set_state(JobState.PICKING)
@@ -68,7 +75,7 @@ class RoundPicker:
             control.wait_if_paused(self.recorder.state)
             self.recorder.flush()  # every earlier outcome is in the database
             control.check()
-            sure = self.sure_of_angle(task, last_round=round >= self.settings.max_retries)
+            sure = self.sure_of_angle(task, last_round=last)
             if sure is None:
                 continue  # still uncertain: the verification sees it again
             outcome = self._pick(sure, round, seq)
@@ -151,7 +158,14 @@ class RoundPicker:
             if fresh:
                 seen = min(fresh, key=lambda t: math.dist(t.pick[:2], task.pick[:2]))
                 if seen.detection.angle_confidence > best.detection.angle_confidence:
-                    best = replace(seen, id=task.id, drop=task.drop, rejected=task.rejected)
+                    best = replace(
+                        seen,
+                        id=task.id,
+                        drop=task.drop,
+                        rejected=task.rejected,
+                        r=wrap_degrees(seen.r + task.turn_deg),
+                        turn_deg=task.turn_deg,
+                    )
         if looks:
             self.control.set_state(JobState.PICKING)
         if best.detection.angle_confidence >= minimum or last_round:

@@ -9,6 +9,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from sorter_gui.calibration.mapping import PlanarMapping
+from sorter_gui.cell.grasp_room import RoomSettings
 from sorter_gui.cell.tasks import Point3
 from sorter_gui.domain.arm import ArmRecovery, PickParams, Pose
 from sorter_gui.domain.catalogue import PAPER_PARTS
@@ -21,6 +22,8 @@ class ArmLane(Protocol):
     """The serialised way to the arm (direct in the CLI, the arm service's thread in the GUI)."""
 
     def pick_and_place(self, pick: Pose, drop: Pose, params: PickParams) -> None: ...
+
+    def push(self, start: Pose, end: Pose, approach_z_mm: float) -> None: ...
 
     def pose(self) -> Pose: ...
 
@@ -55,6 +58,12 @@ class JobSettings:
     # what Detection.category indexes (the detector's parts; the paper's by default)
     part_names: tuple[str, ...] = PAPER_PARTS
     reject_bin: Point3 | None = None  # where the parts the job gives up on go
+    # the jaws' room on the table (None: every part is taken to be free, strangers unknown)
+    room: RoomSettings | None = None
+    max_pushes: int = 0  # singulation pushes per job, when only blocked parts are left
+    push_height_mm: float = 1.0  # the closed jaws slide this far above grip_z_mm
+    # rounds that pick parts deferred until then, on top of the retries
+    max_deferred_rounds: int = 12
 
     @property
     def last_round(self) -> int:

@@ -102,7 +102,7 @@ def check_access(command: Command, caller: Caller, mode: ControlMode) -> None:
 def cell_state_of(job: JobState) -> CellState:
     if job is JobState.PAUSED:
         return CellState.PAUSED
-    if job is JobState.DONE or job is JobState.IDLE:
+    if job is JobState.DONE or job is JobState.IDLE or job is JobState.NEEDS_OPERATOR:
         return CellState.IDLE
     if job is JobState.STOPPED:
         return CellState.STOPPED
@@ -184,8 +184,8 @@ class CellTracker:
             latched = self._estop_latched
         if latched:  # the cell stays faulted until ResetFault, whatever the job says
             return
-        if job is JobState.DONE:
-            reason = reason or "job done"
+        if job is JobState.DONE or job is JobState.NEEDS_OPERATOR:
+            reason = reason or f"job {job.value}"
         self._set(state, reason)
 
     def on_estop(self, who: str) -> None:

@@ -22,7 +22,9 @@ Point3 = tuple[float, float, float]
 @dataclass(frozen=True)
 class PickTask:
     """One part to move: grasp at ``pick`` (mm) with tool angle ``r`` (deg), release at ``drop``.
-    ``part``: its name; ``rejected``: ``drop`` is the reject bin (the job gave up sorting it)."""
+    ``part``: its name; ``rejected``: ``drop`` is the reject bin (the job gave up sorting it);
+    ``turn_deg``: how far ``r`` is turned from across the part's axis (a grasp that clears the
+    neighbours: :mod:`sorter_gui.cell.grasp_room`)."""
 
     id: str
     pick: Point3
@@ -35,6 +37,7 @@ class PickTask:
     detection: Detection
     part: str
     rejected: bool = False
+    turn_deg: float = 0.0
 
     @property
     def category_name(self) -> str:

@@ -103,6 +103,18 @@ class JobConfig(StrictModel):
     records: Path | None = Field(
         None, description="SQLite job records (unset: jobs.sqlite in the user's data folder)"
     )
+    grasp_tolerance_deg: float = Field(
+        10.0,
+        ge=0,
+        le=45,
+        description="a grasp may turn this far off a part's axis to clear its neighbours",
+    )
+    foreground_check: bool = Field(
+        True, description="foreground no detection explains blocks a grasp (a missed thing)"
+    )
+    singulation_pushes: int = Field(
+        12, ge=0, le=100, description="pushes that separate blocked parts, per job"
+    )
     reject_bin: BinRef | None = Field(
         None,
         description="where the parts the job gives up on go (its retries spent): "

@@ -21,6 +21,8 @@ class JobState(enum.StrEnum):
     STOPPED = "stopped"
     FAULTED = "faulted"
     INTERRUPTED = "interrupted"
+    # the job did what it could; parts are left that need a person (each listed with why)
+    NEEDS_OPERATOR = "needs operator"
 
     @property
     def finished(self) -> bool:
@@ -28,7 +30,13 @@ class JobState(enum.StrEnum):
 
 
 FINISHED_JOB_STATES = frozenset(
-    (JobState.DONE, JobState.STOPPED, JobState.FAULTED, JobState.INTERRUPTED)
+    (
+        JobState.DONE,
+        JobState.STOPPED,
+        JobState.FAULTED,
+        JobState.INTERRUPTED,
+        JobState.NEEDS_OPERATOR,
+    )
 )
 
 # the states whose time the job's summary adds up
@@ -50,6 +58,7 @@ class RecordedState(enum.StrEnum):
     STOPPED = "stopped"
     FAULTED = "faulted"
     INTERRUPTED = "interrupted"
+    NEEDS_OPERATOR = "needs operator"
 
 
 RESUMABLE_STATES = (RecordedState.INTERRUPTED, RecordedState.STOPPED, RecordedState.FAULTED)
@@ -97,3 +106,6 @@ class JobEventKind(enum.StrEnum):
 
     REJECTED = "rejected"
     SETTLED = "settled"
+    OBSTACLE = "obstacle"  # a stranger seen on the table (never picked)
+    SINGULATED = "singulated"  # a push that separates a cluster
+    NEEDS_OPERATOR = "needs operator"  # what is left, and why

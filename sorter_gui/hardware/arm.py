@@ -155,6 +155,35 @@ class Arm(abc.ABC):
         self.set_gripper(GripperState.OPEN)
         self.dwell(params.dwell_s)
 
+    def push_targets(
+        self, here: Pose, start: Pose, end: Pose, approach_z_mm: float
+    ) -> tuple[Pose, Pose, Pose, Pose]:
+        """(above start, start, end, above end) of a push from ``here``, every move of it
+        checked (paths and lift heights included) before anything is sent."""
+        above = self.limits.fit_rotation(start.with_z(approach_z_mm))
+        low = above.with_z(start.z)
+        slid = Pose(end.x, end.y, start.z, above.r)
+        lifted = slid.with_z(approach_z_mm)
+        for a, b, mode in (
+            (here, above, MoveMode.JUMP),
+            (above, low, MoveMode.MOVL),
+            (low, slid, MoveMode.MOVL),
+            (slid, lifted, MoveMode.MOVL),
+        ):
+            self.check_move(a, b, mode)
+        return above, low, slid, lifted
+
+    def push(self, start: Pose, end: Pose, approach_z_mm: float) -> None:
+        """Slide what lies in the way along the table: jump above ``start`` with the gripper
+        closed, go down to ``start.z``, move straight to ``end`` (at the same height), lift to
+        ``approach_z_mm``. All moves are checked before the first motion."""
+        above, low, slid, lifted = self.push_targets(self.pose(), start, end, approach_z_mm)
+        self.move_to(above, MoveMode.JUMP)
+        self.set_gripper(GripperState.CLOSED)
+        self.move_to(low, MoveMode.MOVL)
+        self.move_to(slid, MoveMode.MOVL)
+        self.move_to(lifted, MoveMode.MOVL)
+
     def __enter__(self) -> Arm:
         self.connect()
         return self

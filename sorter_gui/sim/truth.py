@@ -11,7 +11,8 @@
   ``held`` (in the jaws), else ``unpicked`` (unseen, or seen and not picked);
 - ``grasps``: grasps tried, parts tried, parts picked at their first try, tries at a covered part,
   strangers lifted, disturbed parts, grasps astray (more than 3 mm from the nearest part's
-  centre, as a bumped camera makes them); ``camera_shift_px``: the bumped camera's shift now.
+  centre, as a bumped camera makes them), parts pushed by the closed jaws;
+  ``camera_shift_px``: the bumped camera's shift now.
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ def sim_truth(world: SimWorld) -> dict[str, Any]:
             "strangers_picked": stats.stranger_picks,
             "disturbed": len(stats.disturbed),
             "astray": stats.astray,
+            "pushes": len(stats.pushes),
         },
         "camera_shift_px": list(world._shift()),
     }

@@ -26,7 +26,7 @@ import numpy as np
 from sorter_gui.domain.arm import ArmLimits, GripperState, Pose
 from sorter_gui.domain.catalogue import PAPER_PARTS
 from sorter_gui.fileio import atomic_write_json
-from sorter_gui.sim import truth, world_grasp, world_state
+from sorter_gui.sim import truth, world_grasp, world_push, world_state
 from sorter_gui.sim.geometry import CameraMount
 from sorter_gui.sim.hostile import HostileSettings, TableLook, make_hostile_scene
 from sorter_gui.sim.jaws import Jaws
@@ -75,6 +75,7 @@ class _Stats:
     disturbed: list[tuple[str, str]] = field(default_factory=list)  # (part id, what happened)
     stranger_picks: int = 0  # strangers the jaws lifted (never a good thing)
     astray: int = 0  # grasps more than 3 mm from the nearest part's centre
+    pushes: list[tuple[str, float]] = field(default_factory=list)  # (part id, mm) closed jaws
 
 
 class SimWorld:
@@ -362,8 +363,11 @@ class SimWorld:
 
     # --- the arm's side ---------------------------------------------------------------
     def set_tool_pose(self, pose: Pose) -> None:
+        """Move the tool; closed jaws below the parts' tops push what they meet
+        (:func:`sorter_gui.sim.world_push.sweep`)."""
         with self._lock:
             if pose != self._tool:
+                world_push.sweep(self, self._tool, pose)
                 self._tool = pose
                 self._bump()
 

@@ -1,0 +1,116 @@
+"""A job's look at the table: one detection pass sorted into the parts to pick (free ones at a
+grasp angle that clears their neighbours, the rest deferred with the reason) and the strangers
+never picked; and, when the job can do no more, the list of what is left and why."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sorter_gui.calibration.mapping import PlanarMapping
+from sorter_gui.cell.grasp_room import (
+    LeftReason,
+    PartRoom,
+    RoomSettings,
+    Stranger,
+    TableLook,
+    look_at_table,
+    rectangle_px,
+)
+from sorter_gui.cell.tasks import PickTask, Point3, tasks_from_detections
+from sorter_gui.planning.grasp_clearance import Footprint
+from sorter_gui.vision.detection import Detection
+
+
+def split_detections(
+    detections: Sequence[Detection],
+    names: Sequence[str],
+    bins: Mapping[str, Point3],
+    operating_score: float,
+) -> tuple[list[Detection], list[tuple[str, Detection, str]]]:
+    """(the parts to pick, the strangers as (id, detection, why)): a detection below
+    ``operating_score``, of a part index outside ``names`` or of a part without a bin is a
+    stranger."""
+    parts: list[Detection] = []
+    strangers: list[tuple[str, Detection, str]] = []
+    for det in detections:
+        why = ""
+        if det.score < operating_score:
+            why = f"score {det.score:.2f} below the operating score {operating_score:.2f}"
+        elif not 0 <= det.category < len(names):
+            why = f"part index {det.category} is not in the catalogue"
+        elif names[det.category] not in bins:
+            why = f"{names[det.category]} has no bin"
+        if why:
+            strangers.append((f"s{len(strangers) + 1}", det, why))
+        else:
+            parts.append(det)
+    return parts, strangers
+
+
+@dataclass(frozen=True)
+class Looker:
+    """Turns a frame's detections into a :class:`TableLook` (``room`` None: every detection is
+    a part and every part is free, as before the job judged room)."""
+
+    mapping: PlanarMapping
+    bins: Mapping[str, Point3]
+    grip_z_mm: float
+    names: tuple[str, ...]
+    room: RoomSettings | None
+
+    def look(self, detections: Sequence[Detection], image: Any, prefix: str) -> TableLook:
+        if self.room is None:
+            tasks = self._tasks(detections, prefix)
+            return TableLook(tuple(_free(t) for t in tasks), ())
+        parts, strangers = split_detections(
+            detections, self.names, self.bins, self.room.operating_score
+        )
+        tasks = self._tasks(parts, prefix)
+        named = [(f"{prefix}{sid}", det, why) for sid, det, why in strangers]
+        return look_at_table(tasks, named, image, self.mapping, self.room, self.grip_z_mm)
+
+    def _tasks(self, detections: Sequence[Detection], prefix: str) -> list[PickTask]:
+        return tasks_from_detections(
+            detections, self.mapping, self.bins, self.grip_z_mm, id_prefix=prefix, names=self.names
+        )
+
+
+def _free(task: PickTask) -> PartRoom:
+    px = rectangle_px(task.detection)
+    return PartRoom(task, px, Footprint(task.id, px))
+
+
+def stranger_entry(stranger: Stranger) -> dict[str, Any]:
+    det = stranger.detection
+    return {
+        "id": stranger.id,
+        "why": stranger.why,
+        "score": round(det.score, 3),
+        "box": [round(float(v), 1) for v in det.box_xyxy],
+        "x_mm": round(stranger.footprint.centre[0], 1),
+        "y_mm": round(stranger.footprint.centre[1], 1),
+    }
+
+
+def left_entry(room: PartRoom, reason: str | None = None) -> dict[str, Any]:
+    """One part left on the table: what, where, why (``reason`` overrides the look's)."""
+    t = room.task
+    return {
+        "id": t.id,
+        "part": t.category_name,
+        "reason": reason or room.reason or LeftReason.MISSED,
+        "by": room.by,
+        "detail": room.detail if reason is None else "",
+        "x_mm": round(t.pick[0], 1),
+        "y_mm": round(t.pick[1], 1),
+        "pixel": [round(t.pixel[0], 1), round(t.pixel[1], 1)],
+        "box": [round(float(v), 1) for v in t.detection.box_xyxy],
+    }
+
+
+def left_parts(look: TableLook) -> list[dict[str, Any]]:
+    """Every part of the last look still on the table, with its reason (``missed``: free to
+    grasp, grasped at every retry and still there)."""
+    return [left_entry(p) for p in look.parts]
