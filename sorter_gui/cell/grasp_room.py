@@ -84,6 +84,7 @@ class TableLook:
 
     parts: tuple[PartRoom, ...]
     strangers: tuple[Stranger, ...]
+    image_size: tuple[int, int] = (0, 0)  # (width, height) px of the frame looked at
 
     @property
     def free(self) -> list[PickTask]:
@@ -190,7 +191,7 @@ class RoomSettings:
     operating_score: float = 0.5
     tolerance_deg: float = 10.0
     step_deg: float = 5.0
-    margin_mm: float = 0.3
+    margin_mm: float = 0.5
     foreground: bool = True
     max_occupied: float = 0.25
     explained_grow_mm: float = 1.5
@@ -226,7 +227,8 @@ def look_at_table(
     rooms = []
     for task, px, fp in zip(tasks, part_px, part_fp, strict=True):
         rooms.append(_room(task, px, fp, everything, scores, occupied, mapping, room, grip_z_mm))
-    return TableLook(tuple(rooms), tuple(seen))
+    size = (0, 0) if image is None else (int(image.shape[1]), int(image.shape[0]))
+    return TableLook(tuple(rooms), tuple(seen), size)
 
 
 def _aspect(detections: object) -> float:

@@ -27,11 +27,13 @@ rounds.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
-from sorter_gui.cell.grasp_room import TableLook
+from sorter_gui.cell.grasp_room import LeftReason, TableLook
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_events import JobEvents, PickOutcome, PlannedRound, subscribe
 from sorter_gui.cell.job_looks import Looker, left_parts, stranger_entry
@@ -106,6 +108,7 @@ class SortJob:
             settings.mapping, settings.bins, settings.grip_z_mm, settings.part_names, settings.room
         )
         self._strangers_noted: set[tuple[int, int]] = set()
+        self._misses: list[tuple[float, ...]] = []  # where grasps missed (mm)
         self.summary: dict[str, Any] = {}
 
     # --- control (any thread) ----------------------------------------------------------
@@ -243,6 +246,11 @@ class SortJob:
                     here = (last.task.drop[0], last.task.drop[1])
                 frame, look, remaining = self._fresh_look(rounds, verify=True)
                 self._picker.grade(picked, remaining)
+                self._misses += [
+                    o.task.pick[:2]
+                    for o in picked
+                    if o.status in (PickStatus.MISSED, PickStatus.FAILED)
+                ]
                 if not remaining:
                     break
                 if deferred and deferred_rounds < self.settings.max_deferred_rounds:
@@ -349,7 +357,21 @@ class SortJob:
         return [p.task for p in self._look(frame, round).parts]
 
     def _look(self, frame: Frame, round: int) -> TableLook:
-        return self._looker.look(self._detect(frame.image), frame.image, f"r{round}p")
+        look = self._looker.look(self._detect(frame.image), frame.image, f"r{round}p")
+        if self.settings.room is None or not self._misses:
+            return look
+        # a part grasped at every retry where it lies now is left to a person, so the job can
+        # turn to the blocked ones (and an empty jaw never keeps a round going)
+        radius, most = self.settings.match_radius_mm, self.settings.max_retries + 1
+        parts = []
+        for part in look.parts:
+            tries = sum(1 for m in self._misses if math.dist(m, part.task.pick[:2]) <= radius)
+            if part.free and tries >= most:
+                part = replace(
+                    part, reason=LeftReason.MISSED, detail=f"grasped {tries} times, still there"
+                )
+            parts.append(part)
+        return replace(look, parts=tuple(parts))
 
     def _plan_round(
         self, round: int, tasks: Sequence[PickTask], here: tuple[float, float]

@@ -62,6 +62,7 @@ class Singulator:
                 room.jaws,
                 reachable=self._reachable,
                 frees=lambda moved, p=part, o=others: self._frees(p, moved, o),
+                inside=lambda moved, size=look.image_size: self._in_view(moved, size),
             )
             if push is not None and (best is None or _rank(push) > _rank(best)):
                 best = push
@@ -85,6 +86,19 @@ class Singulator:
             margin_mm=room.margin_mm,
         )
         return choice.free
+
+    def _in_view(self, moved: Footprint, size: tuple[int, int]) -> bool:
+        """The pushed part stays in the camera's view, a margin from its edges."""
+        if size == (0, 0):
+            return True
+        px = self.settings.mapping.table_to_pixel(moved.corners)
+        margin = 0.04 * size[0]
+        return bool(
+            (px[:, 0] > margin).all()
+            and (px[:, 0] < size[0] - margin).all()
+            and (px[:, 1] > margin).all()
+            and (px[:, 1] < size[1] - margin).all()
+        )
 
     def _pose(self, xy: tuple[float, float], axis_deg: float) -> Pose:
         z = self.settings.grip_z_mm + self.settings.push_height_mm

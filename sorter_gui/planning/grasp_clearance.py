@@ -1,11 +1,12 @@
 """Does a grasp have room? The gripper's jaws laid on the table (mm) against what else lies there.
 
 A grasp at jaw axis ``a`` (table degrees; the jaws stand either side of the axis and close across
-it) needs two things free: each open jaw's footprint, and the gap each jaw sweeps between its open
-place and the part's side as it closes (anything there is caught before the part). What else lies
-there are the other detections' oriented footprints (:class:`Footprint`: parts, and strangers the
-job never picks) and, through an :data:`Occupancy` callback, the frame's foreground that no
-detection explains (a thing the detector missed still takes room).
+it) needs two things free: the gap each jaw sweeps between its open place and the part's side as
+it closes (anything there is caught before the part), and each open jaw's footprint, where a jaw
+may catch the outer edge of a thing (it slides aside) but must not come down on its middle. What
+else lies there are the other detections' oriented footprints (:class:`Footprint`: parts, and
+strangers the job never picks) and, through an :data:`Occupancy` callback, the frame's foreground
+that no detection explains (a thing the detector missed still takes room).
 
 :func:`choose_grasp` tries the two symmetric grasps first (the same footprints; they differ only in
 the wrist's reach), then angles further and further off the part's axis within its tolerance, and
@@ -197,14 +198,22 @@ def _blocker(
     occupied: Occupancy | None,
     max_occupied: float,
 ) -> GraspChoice | None:
-    zones = [*jaws.open_footprints(x, y, angle), *jaws.sweeps(x, y, angle, inner)]
+    feet = jaws.open_footprints(x, y, angle)
+    gaps = jaws.sweeps(x, y, angle, inner)
+    across = np.array([-math.sin(math.radians(angle)), math.cos(math.radians(angle))])
+    jaw_mid = jaws.opening_mm / 2 + jaws.thickness_mm / 2
     reach = jaws.opening_mm + jaws.thickness_mm + jaws.width_mm
     for other in others:
         cx, cy = other.centre
         size = float(np.max(np.linalg.norm(other.corners - [cx, cy], axis=1)))
         if math.hypot(cx - x, cy - y) > reach + size:
             continue
-        if any(overlap(zone, other.corners, margin_mm) for zone in zones):
+        caught = any(overlap(gap, other.corners, margin_mm) for gap in gaps)
+        if not caught and any(overlap(foot, other.corners, margin_mm) for foot in feet):
+            # a jaw that catches only the outer edge of a thing (its centre beyond the jaw's
+            # middle) slides it aside; one that comes down on its middle stands on it
+            caught = abs(float(np.dot([cx - x, cy - y], across))) < jaw_mid + margin_mm
+        if caught:
             what = "a stranger" if other.stranger else "part"
             return GraspChoice(
                 None,
@@ -213,7 +222,7 @@ def _blocker(
                 reason=f"the jaws would land on {what} {other.id}",
             )
     if occupied is not None:
-        for zone in zones:
+        for zone in (*feet, *gaps):
             share = occupied(zone)
             if share > max_occupied:
                 return GraspChoice(

@@ -10,6 +10,7 @@ part's new place. Pure geometry in table mm, like :mod:`~sorter_gui.planning.gra
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -20,6 +21,9 @@ import numpy as np
 from sorter_gui.planning.grasp_clearance import Footprint, JawGeometry, Polygon, overlap
 
 START_GAP_MM = 1.5  # the closed jaws come down this far behind the part
+# the jaws' line off the part's centre (mm, across the push): off-centre pushes reach a part
+# whose neighbour lies along the jaws' path
+LATERAL_MM = (0.0, -1.5, 1.5, -3.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -75,24 +79,28 @@ def plan_push(
     margin_mm: float = 0.5,
     reachable: Callable[[tuple[float, float], tuple[float, float], float], bool] | None = None,
     frees: Callable[[Footprint], bool] | None = None,
+    inside: Callable[[Footprint], bool] | None = None,
 ) -> Push | None:
-    """The best push of ``target`` clear of ``others``, or None when no push is possible."""
+    """The best push of ``target`` clear of ``others``, or None when no push is possible;
+    ``inside(moved)``: whether the part's new place is somewhere it may go (in view)."""
     centre = target.corners.mean(axis=0)
     depth = jaws.width_mm  # the closed jaws' extent along their axis, the travel
     best: tuple[tuple[bool, float, float], Push] | None = None
-    for k in range(round(360.0 / step_deg)):
+    for k, side in itertools.product(range(round(360.0 / step_deg)), LATERAL_MM):
         angle = k * step_deg
         d = np.array([math.cos(math.radians(angle)), math.sin(math.radians(angle))])
         back = -float(np.min((target.corners - centre) @ d))
-        start = centre - d * (back + depth / 2 + START_GAP_MM)
+        start = centre + np.array([-d[1], d[0]]) * side - d * (back + depth / 2 + START_GAP_MM)
         for travel in travels_mm:
             end = start + d * (START_GAP_MM + travel)
             path = swept(jaws, start, end, angle)
             if any(overlap(path, o.corners, margin_mm) for o in others):
                 break  # a longer travel sweeps more
+            if not overlap(path, target.corners):
+                break  # the jaws pass beside the part
             moved = Footprint(target.id, target.corners + d * travel, target.stranger)
             room = min((gap_mm(moved.corners, o.corners) for o in others), default=99.0)
-            if room <= margin_mm:
+            if room <= margin_mm or (inside is not None and not inside(moved)):
                 continue
             s, e = (float(start[0]), float(start[1])), (float(end[0]), float(end[1]))
             if reachable is not None and not reachable(s, e, angle):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -212,8 +213,9 @@ def run_job(cell: CellParts, detector: GivesUpOnOne, records: JobRecords | None 
     cell.camera.open()
     cell.arm.connect()
     try:
+        # the grasp room is not judged: the wrongly seen angle must reach the arm and miss
         return SortJob(
-            cell.job_settings(),
+            replace(cell.job_settings(), room=None),
             capture=direct_capture(cell.camera),
             detect=detector.detect,
             plan_fn=plan_function(cell.config.planner),
