@@ -34,9 +34,16 @@ def test_a_pick_is_pending_or_final_never_both() -> None:
 
 def test_only_ended_jobs_are_finished_or_resumable() -> None:
     finished = {s for s in JobState if s.finished}
-    assert finished == {JobState.DONE, JobState.STOPPED, JobState.FAULTED, JobState.INTERRUPTED}
+    assert finished == {
+        JobState.DONE,
+        JobState.STOPPED,
+        JobState.FAULTED,
+        JobState.INTERRUPTED,
+        JobState.NEEDS_OPERATOR,
+    }
     assert set(RESUMABLE_STATES) == set(RecordedState) - {
         RecordedState.RUNNING,
         RecordedState.PAUSED,
         RecordedState.DONE,
+        RecordedState.NEEDS_OPERATOR,
     }

@@ -85,6 +85,7 @@ class TableLook:
     parts: tuple[PartRoom, ...]
     strangers: tuple[Stranger, ...]
     image_size: tuple[int, int] = (0, 0)  # (width, height) px of the frame looked at
+    occupied: Foreground | None = None  # the foreground no detection explains
 
     @property
     def free(self) -> list[PickTask]:
@@ -228,7 +229,7 @@ def look_at_table(
     for task, px, fp in zip(tasks, part_px, part_fp, strict=True):
         rooms.append(_room(task, px, fp, everything, scores, occupied, mapping, room, grip_z_mm))
     size = (0, 0) if image is None else (int(image.shape[1]), int(image.shape[0]))
-    return TableLook(tuple(rooms), tuple(seen), size)
+    return TableLook(tuple(rooms), tuple(seen), size, occupied)
 
 
 def _aspect(detections: object) -> float:

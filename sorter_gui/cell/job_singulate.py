@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 
-from sorter_gui.cell.grasp_room import LeftReason, PartRoom, TableLook, sides_mm
+from sorter_gui.cell.grasp_room import Foreground, LeftReason, PartRoom, TableLook, sides_mm
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_recorder import JobRecorder
 from sorter_gui.cell.job_settings import ArmLane, JobCancelled, JobSettings
@@ -16,7 +17,7 @@ from sorter_gui.cell.job_tally import JobTally
 from sorter_gui.domain.angles import wrap_degrees
 from sorter_gui.domain.arm import ArmError, ArmLimitError, ArmStopped, Pose
 from sorter_gui.domain.states import JobEventKind, JobState
-from sorter_gui.planning.grasp_clearance import Footprint, choose_grasp, lies_on
+from sorter_gui.planning.grasp_clearance import Footprint, Polygon, choose_grasp, lies_on
 from sorter_gui.planning.singulation import Push, plan_push
 
 log = logging.getLogger(__name__)
@@ -63,6 +64,7 @@ class Singulator:
                 reachable=self._reachable,
                 frees=lambda moved, p=part, o=others: self._frees(p, moved, o),
                 inside=lambda moved, size=look.image_size: self._in_view(moved, size),
+                clear=None if look.occupied is None else _clear(look.occupied),
             )
             if push is not None and (best is None or _rank(push) > _rank(best)):
                 best = push
@@ -154,6 +156,15 @@ class Singulator:
         text = what + (f": refused ({error})" if error else "")
         log.info("singulation %s", text)
         self.recorder.note(JobEventKind.SINGULATED, text)
+
+
+def _clear(occupied: Foreground, limit: float = 0.1) -> Callable[[Polygon], bool]:
+    """Whether an area holds (almost) no foreground that no detection explains."""
+
+    def clear(area: Polygon) -> bool:
+        return occupied(area) <= limit
+
+    return clear
 
 
 def _rank(push: Push) -> tuple[bool, float, float]:

@@ -80,9 +80,11 @@ def plan_push(
     reachable: Callable[[tuple[float, float], tuple[float, float], float], bool] | None = None,
     frees: Callable[[Footprint], bool] | None = None,
     inside: Callable[[Footprint], bool] | None = None,
+    clear: Callable[[Polygon], bool] | None = None,
 ) -> Push | None:
     """The best push of ``target`` clear of ``others``, or None when no push is possible;
-    ``inside(moved)``: whether the part's new place is somewhere it may go (in view)."""
+    ``inside(moved)``: whether the part's new place is somewhere it may go (in view);
+    ``clear(area)``: whether nothing unseen lies in an area (the jaws' path, the new place)."""
     centre = target.corners.mean(axis=0)
     depth = jaws.width_mm  # the closed jaws' extent along their axis, the travel
     best: tuple[tuple[bool, float, float], Push] | None = None
@@ -98,6 +100,8 @@ def plan_push(
                 break  # a longer travel sweeps more
             if not overlap(path, target.corners):
                 break  # the jaws pass beside the part
+            if clear is not None and not (clear(path) and clear(target.corners + d * travel)):
+                break
             moved = Footprint(target.id, target.corners + d * travel, target.stranger)
             room = min((gap_mm(moved.corners, o.corners) for o in others), default=99.0)
             if room <= margin_mm or (inside is not None and not inside(moved)):
