@@ -147,6 +147,9 @@ class Foreground:
         grow_px: float,
     ) -> None:
         mask, _strength, scale = _FOREGROUND.foreground(image)
+        # a thing's outline with a hole (a nut, a washer) takes all the room inside it
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(mask, contours, -1, 255, thickness=cv2.FILLED)
         self.scale = scale
         self.mapping = mapping
         known = np.zeros_like(mask)

@@ -5,8 +5,10 @@ never picked; and, when the job can do no more, the list of what is left and why
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.grasp_room import (
@@ -17,10 +19,13 @@ from sorter_gui.cell.grasp_room import (
     TableLook,
     look_at_table,
     rectangle_px,
+    sides_mm,
 )
 from sorter_gui.cell.tasks import PickTask, Point3, tasks_from_detections
 from sorter_gui.planning.grasp_clearance import Footprint
 from sorter_gui.vision.detection import Detection
+
+MIN_SIZED = 3  # detections of a part that set its typical size
 
 
 def split_detections(
@@ -49,16 +54,19 @@ def split_detections(
     return parts, strangers
 
 
-@dataclass(frozen=True)
+@dataclass
 class Looker:
     """Turns a frame's detections into a :class:`TableLook` (``room`` None: every detection is
-    a part and every part is free, as before the job judged room)."""
+    a part and every part is free, as before the job judged room). A detection far from the
+    size its part shows elsewhere on the table (tape, a coin, two parts seen as one) is a
+    stranger too; the sizes are those of the job's first look with enough of each part."""
 
     mapping: PlanarMapping
     bins: Mapping[str, Point3]
     grip_z_mm: float
     names: tuple[str, ...]
     room: RoomSettings | None
+    sizes: dict[int, tuple[float, float]] = field(default_factory=dict)
 
     def look(self, detections: Sequence[Detection], image: Any, prefix: str) -> TableLook:
         if self.room is None:
@@ -67,9 +75,43 @@ class Looker:
         parts, strangers = split_detections(
             detections, self.names, self.bins, self.room.operating_score
         )
+        parts, odd = self._sized(parts)
+        strangers += [(f"s{len(strangers) + i + 1}", d, why) for i, (d, why) in enumerate(odd)]
         tasks = self._tasks(parts, prefix)
         named = [(f"{prefix}{sid}", det, why) for sid, det, why in strangers]
         return look_at_table(tasks, named, image, self.mapping, self.room, self.grip_z_mm)
+
+    def _sized(
+        self, parts: Sequence[Detection]
+    ) -> tuple[list[Detection], list[tuple[Detection, str]]]:
+        """(the parts of a plausible size, the others with why)."""
+        measured: dict[int, list[tuple[float, float]]] = {}
+        for det in parts:
+            length, width, _ = sides_mm(self.mapping.pixel_to_table(rectangle_px(det)))
+            measured.setdefault(det.category, []).append((length, width))
+        for category, sizes in measured.items():
+            if category not in self.sizes and len(sizes) >= MIN_SIZED:
+                arr = np.array(sizes)
+                self.sizes[category] = (float(np.median(arr[:, 0])), float(np.median(arr[:, 1])))
+        keep: list[Detection] = []
+        odd: list[tuple[Detection, str]] = []
+        for det in parts:
+            typical = self.sizes.get(det.category)
+            length, width, _ = sides_mm(self.mapping.pixel_to_table(rectangle_px(det)))
+            if typical is not None and (
+                length > 1.6 * typical[0] or width > 1.8 * typical[1] + 1.0
+            ):
+                name = self.names[det.category]
+                odd.append(
+                    (
+                        det,
+                        f"{length:.0f} x {width:.0f} mm is not the size of a {name} "
+                        f"(about {typical[0]:.0f} x {typical[1]:.0f} mm here)",
+                    )
+                )
+            else:
+                keep.append(det)
+        return keep, odd
 
     def _tasks(self, detections: Sequence[Detection], prefix: str) -> list[PickTask]:
         return tasks_from_detections(

@@ -6,8 +6,10 @@ checked moves), its time counts as arm time, and each push is a note in the reco
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 from sorter_gui.cell.grasp_room import Foreground, LeftReason, PartRoom, TableLook, sides_mm
 from sorter_gui.cell.job_control import JobControl
@@ -21,6 +23,7 @@ from sorter_gui.planning.grasp_clearance import Footprint, Polygon, choose_grasp
 from sorter_gui.planning.singulation import Push, plan_push
 
 log = logging.getLogger(__name__)
+PER_PART = 2  # pushes that may end near one place
 
 
 class Singulator:
@@ -38,7 +41,7 @@ class Singulator:
         self.recorder = recorder
         self.tally = tally
         self.pushes = 0
-        self.tried: list[dict[str, object]] = []
+        self.tried: list[dict[str, Any]] = []
 
     @property
     def spent(self) -> bool:
@@ -54,6 +57,10 @@ class Singulator:
         for part in look.deferred:
             if part.reason not in (LeftReason.BLOCKED, LeftReason.STRANGER):
                 continue
+            here = part.task.pick[:2]
+            radius = self.settings.match_radius_mm
+            if sum(1 for e in self.tried if math.dist(e["end_mm"], here) <= radius) >= PER_PART:
+                continue  # pushed there before and still blocked: a person's turn
             others = [
                 f for f in everything if f.id != part.task.id and not lies_on(part.footprint, f)
             ]
@@ -158,7 +165,7 @@ class Singulator:
         self.recorder.note(JobEventKind.SINGULATED, text)
 
 
-def _clear(occupied: Foreground, limit: float = 0.1) -> Callable[[Polygon], bool]:
+def _clear(occupied: Foreground, limit: float = 0.05) -> Callable[[Polygon], bool]:
     """Whether an area holds (almost) no foreground that no detection explains."""
 
     def clear(area: Polygon) -> bool:

@@ -100,7 +100,10 @@ def plan_push(
                 break  # a longer travel sweeps more
             if not overlap(path, target.corners):
                 break  # the jaws pass beside the part
-            if clear is not None and not (clear(path) and clear(target.corners + d * travel)):
+            landing = jaws.closed_footprint(float(start[0]), float(start[1]), angle)
+            if clear is not None and not (
+                clear(landing) and clear(path) and clear(target.corners + d * travel)
+            ):
                 break
             moved = Footprint(target.id, target.corners + d * travel, target.stranger)
             room = min((gap_mm(moved.corners, o.corners) for o in others), default=99.0)

@@ -51,20 +51,24 @@ def sweep(world: SimWorld, old: Pose, new: Pose) -> None:
         return
     direction = np.array([dx, dy]) / dist
     steps = max(1, math.ceil(dist / STEP_MM))
-    moved = False
+    moved: dict[str, float] = {}
     for i in range(1, steps + 1):
         f = i / steps
         z = old.z + (new.z - old.z) * f
         block = closed_block(world, old.x + dx * f, old.y + dy * f, old.r + (new.r - old.r) * f)
-        moved |= _push_out(world, block, direction, z)
+        _push_out(world, block, direction, z, moved)
+    for part_id, shift in moved.items():
+        world._stats.pushes.append((part_id, round(shift, 2)))
+        world._stats.events.append(f"the closed jaws pushed {part_id} {shift:.1f} mm")
     if moved:
         world._bump()
         world._persist()
 
 
-def _push_out(world: SimWorld, block: np.ndarray, direction: np.ndarray, z: float) -> bool:
+def _push_out(
+    world: SimWorld, block: np.ndarray, direction: np.ndarray, z: float, moved: dict[str, float]
+) -> None:
     front = float(np.max(block @ direction))
-    moved = False
     for part in list(world._parts.values()):
         if part.height_mm < FLAT_MM:
             continue
@@ -77,10 +81,7 @@ def _push_out(world: SimWorld, block: np.ndarray, direction: np.ndarray, z: floa
         if shift <= 0:
             continue
         _slide(world, part.id, direction * shift)
-        world._stats.pushes.append((part.id, round(shift, 2)))
-        world._stats.events.append(f"the closed jaws pushed {part.id} {shift:.1f} mm")
-        moved = True
-    return moved
+        moved[part.id] = moved.get(part.id, 0.0) + shift
 
 
 def _slide(world: SimWorld, part_id: str, step: np.ndarray) -> None:
