@@ -58,6 +58,10 @@ def run(seed: int, detector: str, args: argparse.Namespace) -> dict[str, Any]:
         "state": summary["state"],
         "truth": parts.world.sim_truth(),
         "seconds": time.perf_counter() - started,
+        "arm_seconds": summary.get("arm_seconds", 0.0),
+        "wall_seconds": summary.get("wall_seconds", 0.0),
+        "left_listed": summary.get("left", []),
+        "pushes": len(summary.get("pushes", [])),
     }
 
 
@@ -75,11 +79,18 @@ def row(detector: str, runs: list[dict[str, Any]]) -> str:
     reasons = collections.Counter(e["reason"] for t in truths for e in t["left"])
     left = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) or "none"
     seconds = sum(r["seconds"] for r in runs) / max(len(runs), 1)
+    # the job's own time (looks, plans, records) beside the arm's at real speed (the arm's
+    # clock runs TIME_SCALE fast here, the software's does not)
+    software = sum(r["wall_seconds"] - r["arm_seconds"] for r in runs)
+    arm_real = sum(r["arm_seconds"] for r in runs) / TIME_SCALE
+    pushes = sum(r["pushes"] for r in runs)
     return (
         f"| {detector} ({runs[0]['detector_class']}) | {len(runs)} | "
         f"{100 * sorted_ok / max(total, 1):.1f} % ({sorted_ok}/{total}) | {strangers} | {wrong} | "
         f"{100 * first / max(tried, 1):.1f} % ({first}/{tried}) | {grasps} | {covered} | "
-        f"{astray} | {left} | {seconds:.0f} |"
+        f"{astray} | {left} | {pushes} | {software / len(runs):.0f} s = "
+        f"{100 * software / max(arm_real, 1e-9):.0f} % of {arm_real / len(runs):.0f} s | "
+        f"{seconds:.0f} |"
     )
 
 
@@ -96,12 +107,13 @@ def report(results: dict[str, list[dict[str, Any]]], args: argparse.Namespace) -
         "",
         "| detector | tables | sorted into own bin | strangers binned | wrong bin | "
         "first-attempt grasp success | grasps | grasps on covered parts | grasps > 3 mm off | "
-        "left (sim's reason) | s / job |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+        "left (sim's reason) | pushes | job software time / job (of the arm's at real "
+        "speed) | s / job |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|",
         *(row(d, runs) for d, runs in results.items()),
         "",
         "Targets (issue 20): >= 98 % sorted, 0 strangers binned, 0 in a wrong bin, >= 95 % "
-        "first-attempt success, 0 grasps on covered parts.",
+        "first-attempt success, 0 grasps on covered parts, job software <= 5 % of arm time.",
     ]
     return "\n".join(lines)
 

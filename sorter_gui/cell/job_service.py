@@ -57,6 +57,8 @@ class JobService(QObject):
     pick_changed = Signal(object)  # PickOutcome
     counts_changed = Signal(object)  # JobCounts
     verified = Signal(int, object, object)  # round, Frame, remaining tasks
+    looked = Signal(int, object, object)  # round, Frame, TableLook (room, strangers)
+    needs_operator = Signal(object, object)  # the last Frame, each part left (dicts)
     resumed = Signal(int, int, object)  # job id, session, settled earlier attempts
     finished = Signal(object)  # summary dict
     _run = Signal(object)

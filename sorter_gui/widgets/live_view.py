@@ -16,6 +16,7 @@ from sorter_gui.cell.frames import Preview, RateMeter
 from sorter_gui.cell.job_events import PickOutcome, PlannedRound
 from sorter_gui.cell.tasks import PickTask
 from sorter_gui.widgets.overlays import DetectionLayer, PlanLayer
+from sorter_gui.widgets.room_overlay import RoomLayer
 
 
 class LiveView(QGraphicsView):
@@ -32,6 +33,8 @@ class LiveView(QGraphicsView):
         self.scene().addItem(self.pixmap_item)
         self.detection_layer = DetectionLayer()
         self.plan_layer = PlanLayer()
+        self.room_layer = RoomLayer()
+        self.scene().addItem(self.room_layer)
         self.scene().addItem(self.detection_layer)
         self.scene().addItem(self.detection_layer.labels_item)
         self.scene().addItem(self.plan_layer)
@@ -60,6 +63,10 @@ class LiveView(QGraphicsView):
     def on_job_detected(self, round: int, frame: object, tasks: Sequence[PickTask]) -> None:
         self.detection_layer.on_job_detected(round, frame, tasks)
 
+    @Slot(int, object, object)
+    def on_job_looked(self, round: int, frame: object, look: object) -> None:
+        self.room_layer.on_job_looked(round, frame, look)  # type: ignore[arg-type]
+
     @Slot(object)
     def on_job_planned(self, plan: PlannedRound) -> None:
         self.plan_layer.show_plan(plan)
@@ -83,6 +90,7 @@ class LiveView(QGraphicsView):
             self._frame_size = size
             self.detection_layer.set_frame_size(*size)
             self.plan_layer.set_frame_size(*size)
+            self.room_layer.set_frame_size(*size)
             self.fit()
         self.frames_shown += 1
         self.last_frame_id = preview.frame_id

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,7 @@ from sorter_gui.cell.job_events import PlannedRound
 from sorter_gui.cell.services import CellServices
 from sorter_gui.config import AppConfig, ConfigError
 from sorter_gui.domain.states import JobState
+from sorter_gui.hardware.camera import Frame
 from sorter_gui.planning import GenerationStats, PlanProblem, PlanResult
 from sorter_gui.widgets.arm_panel import ArmPanel
 from sorter_gui.widgets.calibration_dialog import CalibrationDialog
@@ -36,6 +38,7 @@ from sorter_gui.widgets.live_view import LiveView
 from sorter_gui.widgets.log_panel import LogPanel
 from sorter_gui.widgets.modeless import show_modeless
 from sorter_gui.widgets.modes import ModeStack
+from sorter_gui.widgets.needs_operator import NeedsOperatorDialog
 from sorter_gui.widgets.plan_panel import REFERENCE_RUNS, PlanPanel
 from sorter_gui.widgets.settings_dialog import SettingsDialog
 from sorter_gui.widgets.teach.workspace import teach_workspace
@@ -139,6 +142,8 @@ class MainWindow(QMainWindow):
         s.job.planned.connect(self.on_job_planned)
         s.job.pick_changed.connect(self.plan_panel.table.on_pick)
         s.job.pick_changed.connect(self.view.on_pick)
+        s.job.looked.connect(self.view.on_job_looked)
+        s.job.needs_operator.connect(self.on_needs_operator)
         s.job.state_changed.connect(self.on_job_state)
         s.job.finished.connect(self.on_job_finished)
         s.planner.generation.connect(self.on_compare_generation)
@@ -203,6 +208,14 @@ class MainWindow(QMainWindow):
     def on_job_state(self, state: JobState, reason: str) -> None:
         self.statusBar().showMessage(f"job {state.value}" + (f": {reason}" if reason else ""))
         self.settings_action.setEnabled(state.finished or state == JobState.IDLE)
+
+    @Slot(object, object)
+    def on_needs_operator(self, frame: Frame, left: Sequence[dict[str, Any]]) -> None:
+        """The job did what it could: the frame with each part left marked, and why."""
+        dialog = NeedsOperatorDialog(frame, left, self)
+        dialog.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        self.needs_operator_dialog = dialog
+        dialog.show()
 
     @Slot(object)
     def on_job_finished(self, summary: dict[str, Any]) -> None:
