@@ -72,6 +72,7 @@ class PartRoom:
     reason: str | None = None
     by: str | None = None
     detail: str = ""
+    overlaps: tuple[str, ...] = ()  # the detections it overlaps more than touching
 
     @property
     def free(self) -> bool:
@@ -198,7 +199,7 @@ class RoomSettings:
     margin_mm: float = 0.5
     foreground: bool = True
     max_occupied: float = 0.25
-    explained_grow_mm: float = 1.5
+    explained_grow_mm: float = 0.8
 
 
 def look_at_table(
@@ -260,13 +261,14 @@ def _room(
     if room.limits.violation(Pose(x, y, grip_z_mm)) is not None:
         return PartRoom(task, px, fp, LeftReason.OUT_OF_REACH, None, "beyond the arm's reach")
     others: list[Footprint] = []
+    overlapping = tuple(o.id for o in everything if o.id != fp.id and lies_on(fp, o))
     for other in everything:
         if other.id == fp.id:
             continue
-        if lies_on(fp, other):
+        if other.id in overlapping:
             if scores[other.id] > scores[fp.id]:  # the upper one shows more of itself
                 kind = LeftReason.STRANGER if other.stranger else LeftReason.COVERED
-                return PartRoom(task, px, fp, kind, other.id, f"under {other.id}")
+                return PartRoom(task, px, fp, kind, other.id, f"under {other.id}", overlapping)
             continue  # it lies on that one: the jaws pass above it
         others.append(other)
     _length, width, _axis = sides_mm(fp.corners)
@@ -295,7 +297,7 @@ def _room(
         turned = replace(
             task, r=wrap_degrees(task.r + choice.offset_deg), turn_deg=choice.offset_deg
         )
-        return PartRoom(turned, px, fp)
+        return PartRoom(turned, px, fp, overlaps=overlapping)
     if choice.blocked_by is None:
         return PartRoom(task, px, fp, LeftReason.OUT_OF_REACH, None, choice.reason)
     if choice.by_stranger:

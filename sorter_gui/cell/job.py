@@ -366,7 +366,11 @@ class SortJob:
         parts = []
         for part in look.parts:
             tries = sum(1 for m in self._misses if math.dist(m, part.task.pick[:2]) <= radius)
-            if part.free and tries >= most:
+            if part.free and tries and part.overlaps:
+                # missed where it overlaps another: it was the one underneath after all
+                upper = part.overlaps[0]
+                part = replace(part, reason=LeftReason.COVERED, by=upper, detail=f"under {upper}")
+            elif part.free and tries >= most:
                 part = replace(
                     part, reason=LeftReason.MISSED, detail=f"grasped {tries} times, still there"
                 )
