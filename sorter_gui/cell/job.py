@@ -109,6 +109,7 @@ class SortJob:
         )
         self._strangers_noted: set[tuple[int, int]] = set()
         self._misses: list[tuple[float, ...]] = []  # where grasps missed (mm)
+        self._looked_round = 0  # the round the last look is on record as
         self.summary: dict[str, Any] = {}
 
     # --- control (any thread) ----------------------------------------------------------
@@ -294,7 +295,8 @@ class SortJob:
         }
         if self.state is JobState.NEEDS_OPERATOR and look is not None and frame is not None:
             self.summary["left"] = left_parts(look)
-            self.summary["left_frame"] = {"round": rounds + 1, "frame_id": frame.frame_id}
+            # the frame is in the records as this round's (the last look's)
+            self.summary["left_frame"] = {"round": self._looked_round, "frame_id": frame.frame_id}
         recorder.close(self.state, self.summary, self.settings.retry_interval_s)
         self.events.finished.emit(self.summary)
         return self.summary
@@ -308,6 +310,7 @@ class SortJob:
         look = self._timed(JobState.VERIFYING, lambda: self._look(frame, round + 1))
         remaining = [p.task for p in look.parts]
         self.recorder.round(round + 1, RoundKind.VERIFY, frame, remaining)
+        self._looked_round = round + 1
         self._note_strangers(look)
         if verify:
             self.events.verified.emit(round, frame, tuple(remaining))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from sorter_gui import cli_common, paths
 from sorter_gui.cell.backends import CellParts, build_cell, force_sim, records_file
+from sorter_gui.cell.frame_jpeg import encode_jpeg, marked_left
 from sorter_gui.cell.history import job_data, job_table, jobs_data, jobs_table
 from sorter_gui.cell.job import SortJob
 from sorter_gui.cell.job_events import PickOutcome, PlannedRound, settled_text
@@ -32,6 +33,7 @@ from sorter_gui.cli_common import integer
 from sorter_gui.config import ConfigError
 from sorter_gui.domain.arm import ArmError, ArmRecovery, PickParams, Pose
 from sorter_gui.domain.states import RESUMABLE_STATES, JobState, PickStatus, RecordedState
+from sorter_gui.fileio import atomic_write_bytes
 from sorter_gui.hardware.arm import Arm
 from sorter_gui.hardware.backend import KnowsTruth, SimulatedTable
 from sorter_gui.hardware.camera import Camera, CameraError, Frame
@@ -81,10 +83,14 @@ def direct_capture(camera: Camera, timeout_s: float = 10.0):
 
 
 class Progress:
-    """The job's events as progress lines (a job's ``listener``)."""
+    """The job's events as progress lines (a job's ``listener``). ``frames``: the folder where
+    the frame of a job that needs an operator is saved, its parts left marked (None: not
+    saved; the records keep it too)."""
 
-    def __init__(self, out=sys.stdout) -> None:
+    def __init__(self, out=sys.stdout, frames: Path | None = None) -> None:
         self.out = out
+        self.frames = frames
+        self.left_frame_file: Path | None = None
 
     def _say(self, text: str) -> None:
         print(text, file=self.out, flush=True)
@@ -117,6 +123,23 @@ class Progress:
 
     def verified(self, round: int, frame: Frame, remaining: Sequence[PickTask]) -> None:
         self._say(f"verify: {len(remaining)} parts left")
+
+    def needs_operator(self, frame: Frame, left: Sequence[dict]) -> None:
+        self._say(f"needs operator: {len(left)} part(s) left")
+        for e in left:
+            by = f" (by {e['by']})" if e.get("by") else ""
+            self._say(
+                f"  {e['id']} {e['part']} at ({e['x_mm']}, {e['y_mm']}) mm: {e['reason']}{by}"
+            )
+        if self.frames is None:
+            return
+        name = f"{time.strftime('%Y%m%d-%H%M%S')}-frame{frame.frame_id}.jpg"
+        data = encode_jpeg(marked_left(frame.image, left), 90)
+        if data is not None:
+            try:
+                self.left_frame_file = atomic_write_bytes(self.frames / name, data)
+            except OSError as exc:
+                log.error("cannot save the frame of the parts left: %s", exc)
 
     def resumed(self, job_id: int, session: int, settled: Sequence[tuple[PickRecord, str]]) -> None:
         text = settled_text(settled) or "none open"
@@ -372,8 +395,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return serve(parts, records)
             except OpcuaError as exc:
                 raise ConfigError(str(exc)) from None
-        progress = Progress(sys.stderr if args.json else sys.stdout)
+        frames = None if records is None else records.path.parent / "needs-operator"
+        progress = Progress(sys.stderr if args.json else sys.stdout, frames)
         summary = run_job(parts, records, progress, resume)
+        if progress.left_frame_file is not None and "left_frame" in summary:
+            summary["left_frame"]["file"] = str(progress.left_frame_file)
     except (ConfigError, CameraError, ArmError, OSError, KeyError) as exc:
         print(f"sorter-job: {exc}", file=sys.stderr)
         return 2

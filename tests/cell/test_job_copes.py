@@ -4,7 +4,10 @@ cannot reach left to a person with a reason the simulation's own truth agrees wi
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,10 +16,12 @@ from sorter_gui.cell.backends import CellParts, build_cell
 from sorter_gui.cell.job import SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
+from sorter_gui.config import save_toml
 from sorter_gui.domain.states import JobState
 from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.sim.looks import LOOK_NAMES
 from sorter_gui.sim.scene import SimPart, SimScene
+from sorter_gui.sim.scene_file import write_scene_file
 from sorter_gui.vision.detection import Detection
 
 # the job's reason for a part left -> the simulation's reasons that agree with it
@@ -101,3 +106,25 @@ def test_the_job_copes_and_leaves_what_it_cannot_do_with_the_sims_reasons(tmp_pa
     assert abs(left[0]["y_mm"] - where.y_mm) < 2
     assert sim_left["p003"] in AGREES[left[0]["reason"]], (left, truth["left"])
     assert summary["left_frame"]["frame_id"] is not None
+
+
+def test_sorter_job_json_lists_the_parts_left_and_names_the_saved_frame(tmp_path: Path) -> None:
+    scene = tmp_path / "table.json"
+    write_scene_file(scene, table())
+    config = sim_config(tmp_path / "jobs.sqlite", time_scale=0.01)
+    config = config.model_copy(update={"sim": config.sim.model_copy(update={"fingers": True})})
+    save_toml(tmp_path / "cell.toml", config)
+    cli = [sys.executable, "-m", "sorter_gui.cell.job_cli", "--config", str(tmp_path / "cell.toml")]
+    proc = subprocess.run(
+        [*cli, "--sim", "--scene", str(scene), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert proc.returncode == 1 and summary["state"] == "needs operator", proc.stderr
+    assert summary["left"] and all(e["reason"] in AGREES for e in summary["left"])
+    saved = Path(summary["left_frame"]["file"])
+    assert saved.parent == tmp_path / "needs-operator" and saved.read_bytes()[:2] == b"\xff\xd8"
+    sim_left = {e["reason"] for e in summary["sim_truth"]["left"]} - {"stranger"}
+    assert sim_left and all(r in set().union(*AGREES.values()) for r in sim_left)
