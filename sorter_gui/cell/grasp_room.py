@@ -36,6 +36,7 @@ from sorter_gui.vision.detection import Detection
 
 WELL_POSED = 0.35  # |cos 2a| above which a box and an angle give the rectangle's sides
 DEFAULT_ASPECT = 0.4  # width / length when nothing better is known
+FILL_MM = 15.0  # outlines up to this size are taken to be solid things
 
 
 class LeftReason:
@@ -146,11 +147,14 @@ class Foreground:
         mapping: PlanarMapping,
         explained_px: Sequence[Polygon],
         grow_px: float,
+        fill_px: float = 0.0,
     ) -> None:
         mask, _strength, scale = _FOREGROUND.foreground(image)
-        # a thing's outline with a hole (a nut, a washer) takes all the room inside it
+        # a small thing's outline with a hole (a nut, a washer) takes all the room inside it
+        # (only small ones: a printed sheet's frame must not fill the table)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        cv2.drawContours(mask, contours, -1, 255, thickness=cv2.FILLED)
+        small = [c for c in contours if max(cv2.boundingRect(c)[2:]) <= fill_px * scale]
+        cv2.drawContours(mask, small, -1, 255, thickness=cv2.FILLED)
         self.scale = scale
         self.mapping = mapping
         known = np.zeros_like(mask)
@@ -226,7 +230,7 @@ def look_at_table(
         mm_per_px = math.sqrt(abs(float(np.linalg.det(mapping.jacobian(*tasks[0].pixel)))))
         explained = [*part_px, *(s.footprint_px for s in seen)]
         grow_px = room.explained_grow_mm / max(mm_per_px, 1e-6)
-        occupied = Foreground(image, mapping, explained, grow_px)
+        occupied = Foreground(image, mapping, explained, grow_px, FILL_MM / max(mm_per_px, 1e-6))
     everything = [*part_fp, *(s.footprint for s in seen)]
     scores = {t.id: t.score for t in tasks} | {s.id: s.detection.score for s in seen}
     rooms = []
