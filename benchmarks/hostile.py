@@ -7,8 +7,10 @@ config otherwise) with each detector, the arm's clock sped up. Scored by ``SimWo
 (what ``sorter-job --json`` prints as ``sim_truth``): catalogue parts sorted into their own
 bin, strangers in any bin, parts in a wrong bin, first-attempt grasp success (parts picked at
 the first grasp aimed at them, of the parts grasped at), grasps at a covered part, grasps more
-than 3 mm from any part's centre (``--bump-px``: after the camera is bumped), and why the parts
-left are left. Prints one markdown table, both detectors in it.
+than 3 mm from any part's centre (``--bump-px``: after the camera is bumped), why the parts
+left are left, the job's singulation pushes, and the job's software time (wall time less arm
+time) beside the arm's time at real speed (the arm's clock runs ``TIME_SCALE`` fast here).
+Prints one markdown table, both detectors in it.
 
     .venv/bin/python benchmarks/hostile.py [--tables 20] [--parts 24] [--strangers 3]
         [--detector diffddet|classic] [--bump-px 0] [--json OUT]
