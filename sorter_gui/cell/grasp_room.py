@@ -157,10 +157,22 @@ class Foreground:
         cv2.drawContours(mask, small, -1, 255, thickness=cv2.FILLED)
         self.scale = scale
         self.mapping = mapping
+        self.mm_per_px = 0.0  # set by look_at_table
         known = np.zeros_like(mask)
         for poly in explained_px:
             cv2.fillConvexPoly(known, np.round(_grown(poly, grow_px) * scale).astype(np.int32), 255)
         self.mask = cv2.bitwise_and(mask, cv2.bitwise_not(known))
+
+    def blobs(self, min_mm: float, max_mm: float, mm_per_px: float) -> list[tuple[float, ...]]:
+        """Boxes (x0, y0, x1, y1 full-frame px) of the unexplained foreground's pieces between
+        ``min_mm`` and ``max_mm`` across: things on the table no detection saw."""
+        count, _labels, stats, _ = cv2.connectedComponentsWithStats(self.mask, connectivity=8)
+        out = []
+        for x, y, w, h, _area in stats[1:count]:
+            size_mm = max(w, h) / self.scale * mm_per_px
+            if min_mm <= size_mm <= max_mm:
+                out.append(tuple(float(v) / self.scale for v in (x, y, x + w, y + h)))
+        return out
 
     def __call__(self, poly_mm: Polygon) -> float:
         px = self.mapping.table_to_pixel(poly_mm) * self.scale
@@ -231,6 +243,7 @@ def look_at_table(
         explained = [*part_px, *(s.footprint_px for s in seen)]
         grow_px = room.explained_grow_mm / max(mm_per_px, 1e-6)
         occupied = Foreground(image, mapping, explained, grow_px, FILL_MM / max(mm_per_px, 1e-6))
+        occupied.mm_per_px = mm_per_px
     everything = [*part_fp, *(s.footprint for s in seen)]
     scores = {t.id: t.score for t in tasks} | {s.id: s.detection.score for s in seen}
     rooms = []

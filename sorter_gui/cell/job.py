@@ -294,7 +294,7 @@ class SortJob:
             "pushes": list(self._singulator.tried),
         }
         if self.state is JobState.NEEDS_OPERATOR and look is not None and frame is not None:
-            self.summary["left"] = left_parts(look)
+            self.summary["left"] = left_parts(look, self.settings.mapping)
             # the frame is in the records as this round's (the last look's)
             self.summary["left_frame"] = {"round": self._looked_round, "frame_id": frame.frame_id}
         recorder.close(self.state, self.summary, self.settings.retry_interval_s)
@@ -332,7 +332,7 @@ class SortJob:
     def _needs_operator(
         self, frame: Frame | None, look: TableLook | None, rounds: int, retries: int
     ) -> None:
-        left = [] if look is None else left_parts(look)
+        left = [] if look is None else left_parts(look, self.settings.mapping)
         counts: dict[str, int] = {}
         for entry in left:
             counts[entry["reason"]] = counts.get(entry["reason"], 0) + 1

@@ -152,7 +152,33 @@ def left_entry(room: PartRoom, reason: str | None = None) -> dict[str, Any]:
     }
 
 
-def left_parts(look: TableLook) -> list[dict[str, Any]]:
+UNSEEN_MM = (4.0, 30.0)  # the size of a thing the detector may have missed
+MOST_UNSEEN = 20
+
+
+def left_parts(look: TableLook, mapping: PlanarMapping | None = None) -> list[dict[str, Any]]:
     """Every part of the last look still on the table, with its reason (``missed``: free to
-    grasp, grasped at every retry and still there)."""
-    return [left_entry(p) for p in look.parts]
+    grasp, grasped at every retry and still there); with ``mapping``, each thing-sized piece of
+    the foreground no detection explains too (``unseen``: the detector did not see it)."""
+    out = [left_entry(p) for p in look.parts]
+    occupied = look.occupied
+    if mapping is None or occupied is None or not occupied.mm_per_px:
+        return out
+    blobs = occupied.blobs(*UNSEEN_MM, occupied.mm_per_px)[:MOST_UNSEEN]
+    for i, box in enumerate(blobs, start=1):
+        u, v = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+        x, y = (float(c) for c in mapping.pixel_to_table([(u, v)])[0])
+        out.append(
+            {
+                "id": f"u{i}",
+                "part": "unknown",
+                "reason": LeftReason.UNSEEN,
+                "by": None,
+                "detail": "foreground no detection explains",
+                "x_mm": round(x, 1),
+                "y_mm": round(y, 1),
+                "pixel": [round(u, 1), round(v, 1)],
+                "box": [round(b, 1) for b in box],
+            }
+        )
+    return out

@@ -30,7 +30,7 @@ AGREES = {
     "blocked": {"blocked"},
     "stranger in the way": {"blocked", "covered"},
     "out of reach": {"out of reach"},
-    "unseen": {"unpicked", "out of view"},
+    "unseen": {"unpicked", "out of view", "stranger"},  # something no detection saw
     "missed": {"unpicked", "blocked"},
 }
 
@@ -100,7 +100,13 @@ def test_the_job_copes_and_leaves_what_it_cannot_do_with_the_sims_reasons(tmp_pa
     assert truth["grasps"]["on_covered"] == 0 and truth["grasps"]["strangers_picked"] == 0
     sim_left = {e["id"]: e["reason"] for e in truth["left"] if e["reason"] != "stranger"}
     assert list(sim_left) == ["p003"]
-    left = summary["left"]
+    unseen = [e for e in summary["left"] if e["reason"] == "unseen"]
+    left = [e for e in summary["left"] if e["reason"] != "unseen"]
+    nuts = [p for p in cell.world.parts if p.kind == "nut"]
+    assert unseen  # the nuts: no detection saw them, the foreground did
+    for entry in unseen:  # each where a nut is
+        near = min(math.hypot(n.x_mm - entry["x_mm"], n.y_mm - entry["y_mm"]) for n in nuts)
+        assert near < 8.0, (entry, nuts)
     where = cell.world.part("p003")  # the job's pushes may have moved it
     assert len(left) == 1 and abs(left[0]["x_mm"] - where.x_mm) < 2
     assert abs(left[0]["y_mm"] - where.y_mm) < 2
