@@ -7,8 +7,10 @@ config otherwise) with each detector, the arm's clock sped up. Scored by ``SimWo
 (what ``sorter-job --json`` prints as ``sim_truth``): catalogue parts sorted into their own
 bin, strangers in any bin, parts in a wrong bin, first-attempt grasp success (parts picked at
 the first grasp aimed at them, of the parts grasped at), grasps at a covered part, grasps more
-than 3 mm from any part's centre (``--bump-px``: after the camera is bumped), and why the parts
-left are left. Prints one markdown table, both detectors in it.
+than 3 mm from any part's centre (``--bump-px``: after the camera is bumped), why the parts
+left are left, the job's singulation pushes, and the job's software time (wall time less arm
+time) beside the arm's time at real speed (the arm's clock runs ``TIME_SCALE`` fast here).
+Prints one markdown table, both detectors in it.
 
     .venv/bin/python benchmarks/hostile.py [--tables 20] [--parts 24] [--strangers 3]
         [--detector diffddet|classic] [--bump-px 0] [--json OUT]
@@ -58,6 +60,10 @@ def run(seed: int, detector: str, args: argparse.Namespace) -> dict[str, Any]:
         "state": summary["state"],
         "truth": parts.world.sim_truth(),
         "seconds": time.perf_counter() - started,
+        "arm_seconds": summary.get("arm_seconds", 0.0),
+        "wall_seconds": summary.get("wall_seconds", 0.0),
+        "left_listed": summary.get("left", []),
+        "pushes": len(summary.get("pushes", [])),
     }
 
 
@@ -75,11 +81,18 @@ def row(detector: str, runs: list[dict[str, Any]]) -> str:
     reasons = collections.Counter(e["reason"] for t in truths for e in t["left"])
     left = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) or "none"
     seconds = sum(r["seconds"] for r in runs) / max(len(runs), 1)
+    # the job's own time (looks, plans, records) beside the arm's at real speed (the arm's
+    # clock runs TIME_SCALE fast here, the software's does not)
+    software = sum(r["wall_seconds"] - r["arm_seconds"] for r in runs)
+    arm_real = sum(r["arm_seconds"] for r in runs) / TIME_SCALE
+    pushes = sum(r["pushes"] for r in runs)
     return (
         f"| {detector} ({runs[0]['detector_class']}) | {len(runs)} | "
         f"{100 * sorted_ok / max(total, 1):.1f} % ({sorted_ok}/{total}) | {strangers} | {wrong} | "
         f"{100 * first / max(tried, 1):.1f} % ({first}/{tried}) | {grasps} | {covered} | "
-        f"{astray} | {left} | {seconds:.0f} |"
+        f"{astray} | {left} | {pushes} | {software / len(runs):.0f} s = "
+        f"{100 * software / max(arm_real, 1e-9):.0f} % of {arm_real / len(runs):.0f} s | "
+        f"{seconds:.0f} |"
     )
 
 
@@ -96,12 +109,13 @@ def report(results: dict[str, list[dict[str, Any]]], args: argparse.Namespace) -
         "",
         "| detector | tables | sorted into own bin | strangers binned | wrong bin | "
         "first-attempt grasp success | grasps | grasps on covered parts | grasps > 3 mm off | "
-        "left (sim's reason) | s / job |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+        "left (sim's reason) | pushes | job software time / job (of the arm's at real "
+        "speed) | s / job |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|",
         *(row(d, runs) for d, runs in results.items()),
         "",
         "Targets (issue 20): >= 98 % sorted, 0 strangers binned, 0 in a wrong bin, >= 95 % "
-        "first-attempt success, 0 grasps on covered parts.",
+        "first-attempt success, 0 grasps on covered parts, job software <= 5 % of arm time.",
     ]
     return "\n".join(lines)
 
