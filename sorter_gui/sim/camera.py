@@ -123,6 +123,8 @@ class SimCamera(Camera):
                     bins=self.world.bins,
                     bin_radius_mm=self.world.bin_radius_mm,
                     look=look,
+                    fiducials_mm=self.world.fiducials_mm,
+                    fiducial_radius_mm=self.world.fiducial_radius_mm,
                 )
             return self._renderer
 

@@ -16,6 +16,7 @@ from sorter_gui.domain.arm import GripperState, Pose
 from sorter_gui.sim.geometry import CameraGeometry
 from sorter_gui.sim.hostile import TableLook
 from sorter_gui.sim.hostile_light import FrameEffects, make_table_background
+from sorter_gui.sim.marks import MarkPatch, paste_patch, print_fiducials, saddle_patch
 from sorter_gui.sim.render import (
     Lighting,
     NoiseBank,
@@ -51,9 +52,12 @@ class WorldRenderer:
         bins: dict[str, tuple[float, float, float]] | None = None,
         bin_radius_mm: float = 25.0,
         look: TableLook | None = None,
+        fiducials_mm: tuple[tuple[float, float], ...] = (),
+        fiducial_radius_mm: float = 3.0,
     ) -> None:
         """``look``: the hostile table's :class:`~sorter_gui.sim.hostile.TableLook` (its surface
-        replaces ``background``; its light, glints and bump change every frame)."""
+        replaces ``background``; its light, glints and bump change every frame);
+        ``fiducials_mm``: the marks printed on the table (its surface, under its light)."""
         self.geometry = geometry
         self.look = look
         if look is not None:
@@ -64,6 +68,7 @@ class WorldRenderer:
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xCA3]))
         self.lighting = lighting or Lighting()
         bg = make_table_background(background, w, h, rng, px_per_mm=geometry.scale_px_per_mm)
+        print_fiducials(bg, geometry, fiducials_mm, fiducial_radius_mm)
         if bins:
             self._draw_bins(bg, bins, bin_radius_mm)
         self.background = apply_lighting(bg, self.lighting)
@@ -73,7 +78,7 @@ class WorldRenderer:
         self._sprites: dict[str, tuple[SimPart, Sprite]] = {}
         self._layer_key: tuple[SimPart, ...] | None = None
         self._layer: np.ndarray | None = None
-        self._marker: tuple[tuple[float, float, float], _MarkerPatch] | None = None
+        self._marker: tuple[tuple[float, float, float], MarkPatch] | None = None
 
     # --- parts ------------------------------------------------------------------------
     def part_axis(self, part: SimPart) -> np.ndarray:
@@ -218,7 +223,7 @@ class WorldRenderer:
             key = (u, v, tool.r)
             if self._marker is None or self._marker[0] != key:
                 self._marker = (key, _marker_patch((u, v), self.geometry, tool))
-            _paste_marker(image, self._marker[1])
+            paste_patch(image, self._marker[1])
 
 
 def _fill(image: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int], opacity: float) -> None:
@@ -240,49 +245,9 @@ def _fill(image: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int], opac
     cv2.addWeighted(over, opacity, roi, 1.0 - opacity, 0.0, dst=roi)
 
 
-_MarkerPatch = tuple[int, int, np.ndarray, np.ndarray]
-
-
-def _marker_patch(uv: tuple[float, float], geometry: CameraGeometry, tool: Pose) -> _MarkerPatch:
-    """Coverage of a white disc with two black opposite quadrants whose saddle point is the
-    tool tip: (x0, y0, covered fraction, white fraction) over its pixel rectangle.
-
-    Computed analytically with 4x4 supersampling (cv2's filled sectors are off by up to half a
-    pixel, too much for a calibration target)."""
-    k = geometry.scale_px_per_mm
-    r = TOOL_MARKER_RADIUS_MM * k
-    outer = 1.25 * r
-    x0, y0 = math.floor(uv[0] - outer) - 1, math.floor(uv[1] - outer) - 1
-    x1, y1 = math.ceil(uv[0] + outer) + 2, math.ceil(uv[1] + outer) + 2
+def _marker_patch(uv: tuple[float, float], geometry: CameraGeometry, tool: Pose) -> MarkPatch:
+    """The tool marker: a saddle mark whose centre is the tool tip, turned with the tool."""
     d = geometry.local_affine(tool.x, tool.y) @ np.array(
         [math.cos(math.radians(tool.r)), math.sin(math.radians(tool.r))]
     )
-    e1 = d / np.linalg.norm(d)
-    n = 4
-    sub = (np.arange(n) + 0.5) / n - 0.5
-    xs = (np.arange(x0, x1)[:, None] + sub[None, :]).ravel() - uv[0]
-    ys = (np.arange(y0, y1)[:, None] + sub[None, :]).ravel() - uv[1]
-    dx, dy = xs[None, :], ys[:, None]
-    along = dx * e1[0] + dy * e1[1]
-    across = -dx * e1[1] + dy * e1[0]
-    rr = dx * dx + dy * dy
-    black = (rr <= r * r) & (along * across > 0)
-    inside = rr <= outer * outer
-    shape = (y1 - y0, n, x1 - x0, n)
-    cover = inside.reshape(shape).mean(axis=(1, 3)).astype(np.float32)
-    dark = black.reshape(shape).mean(axis=(1, 3)).astype(np.float32)
-    return x0, y0, cover, cover - dark
-
-
-def _paste_marker(image: np.ndarray, patch: _MarkerPatch) -> None:
-    x0, y0, cover, white = patch
-    h, w = image.shape[:2]
-    ph, pw = cover.shape
-    cx0, cy0 = max(x0, 0), max(y0, 0)
-    cx1, cy1 = min(x0 + pw, w), min(y0 + ph, h)
-    if cx1 <= cx0 or cy1 <= cy0:
-        return
-    sl = (slice(cy0 - y0, cy1 - y0), slice(cx0 - x0, cx1 - x0))
-    c, wh = cover[sl][..., None], white[sl][..., None]
-    roi = image[cy0:cy1, cx0:cx1].astype(np.float32)
-    image[cy0:cy1, cx0:cx1] = np.clip(roi * (1.0 - c) + 255.0 * wh, 0, 255).astype(np.uint8)
+    return saddle_patch(uv, d, TOOL_MARKER_RADIUS_MM * geometry.scale_px_per_mm)

@@ -31,6 +31,7 @@ from sorter_gui.sim.geometry import CameraMount
 from sorter_gui.sim.hostile import HostileSettings, TableLook, make_hostile_scene
 from sorter_gui.sim.jaws import Jaws
 from sorter_gui.sim.looks import LOOK_NAMES, check_renderable
+from sorter_gui.sim.marks import DEFAULT_FIDUCIAL_RADIUS_MM
 from sorter_gui.sim.scene import DEFAULT_TABLE_Z_MM, SimPart, SimScene, make_scene
 from sorter_gui.sim.world_grasp import GraspResult
 
@@ -95,13 +96,19 @@ class SimWorld:
         part_bins: Mapping[str, str] | None = None,
         jaws: Jaws | None = None,
         settings: HostileSettings | None = None,
+        fiducials_mm: Sequence[tuple[float, float]] = (),
+        fiducial_radius_mm: float = DEFAULT_FIDUCIAL_RADIUS_MM,
     ) -> None:
         """``jaws``: the gripper's jaws take room on the table (None: they take none);
         ``settings``: the hostile features a :meth:`reset` draws (None: today's table);
         ``bins``: {bin name: drop point} (default: one per paper part); ``part_names``: the
         catalogue :meth:`reset` draws tables from (default: the scene's, else the paper's);
-        ``part_bins``: {part name: bin name} where a bin is not named after its part."""
+        ``part_bins``: {part name: bin name} where a bin is not named after its part;
+        ``fiducials_mm``: the marks printed on the table, ``fiducial_radius_mm`` big (the cell's
+        table has :data:`~sorter_gui.sim.marks.DEFAULT_FIDUCIALS_MM` unless the config says)."""
         self.mount = mount or CameraMount()
+        self.fiducials_mm = tuple((float(x), float(y)) for x, y in fiducials_mm)
+        self.fiducial_radius_mm = float(fiducial_radius_mm)
         self.table_z_mm = float(table_z_mm)
         self.bin_radius_mm = float(bin_radius_mm)
         self.gripper_offset_deg = float(gripper_offset_deg)
