@@ -45,7 +45,9 @@ def locate_fiducials(
         raise ValueError(f"expected a BGR or grey image, got shape {image.shape}")
     h, w = image.shape[:2]
     hits: list[FiducialHit] = []
-    for index, ((u, v), r) in enumerate(zip(np.asarray(expected_px, float), radius_px)):
+    for index, ((u, v), r) in enumerate(
+        zip(np.asarray(expected_px, float), radius_px, strict=True)
+    ):
         reach = search_px + 1.4 * r
         x0, y0 = max(math.floor(u - reach), 0), max(math.floor(v - reach), 0)
         x1, y1 = min(math.ceil(u + reach) + 1, w), min(math.ceil(v + reach) + 1, h)

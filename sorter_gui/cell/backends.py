@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sorter_gui import paths
+from sorter_gui.calibration.drift import DriftSettings
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.calibration.store import (
     ArmIdentity,
@@ -31,6 +32,7 @@ from sorter_gui.hardware.arm import Arm
 from sorter_gui.hardware.backend import (
     BackendContext,
     KnowsOwnMapping,
+    PrintedFiducials,
     SimulatedTable,
     TableLayout,
     arm_backend,
@@ -88,7 +90,7 @@ class CellParts:
 
     def job_settings(self) -> JobSettings:
         assert self.parts is not None
-        return job_settings(self.config, self.mapping, self.parts)
+        return job_settings(self.config, self.mapping, self.parts, self.world)
 
 
 def force_sim(config: AppConfig) -> AppConfig:
@@ -248,7 +250,26 @@ def make_bins(
     return cell_catalogue(config, names, defaults if table is not None else None).bins
 
 
-def job_settings(config: AppConfig, mapping: PlanarMapping, parts: CellCatalogue) -> JobSettings:
+def drift_settings(config: AppConfig, table: SimulatedTable | None) -> DriftSettings | None:
+    """The fiducials the job checks the camera against: ``calibration.fiducials``, else those
+    printed on the simulated table; None (no check) where there are none."""
+    cal = config.calibration
+    marks, radius = cal.fiducials, cal.fiducial_radius_mm
+    if marks is None and isinstance(table, PrintedFiducials):
+        marks, radius = list(table.fiducials_mm), table.fiducial_radius_mm
+    if not marks:
+        return None
+    return DriftSettings(tuple(marks), radius, cal.drift_tolerance_px)
+
+
+def job_settings(
+    config: AppConfig,
+    mapping: PlanarMapping,
+    parts: CellCatalogue,
+    table: SimulatedTable | None = None,
+) -> JobSettings:
+    """What a job is given; ``table``: the simulated table (its fiducials, where the config
+    names none)."""
     return JobSettings(
         mapping=mapping,
         bins=dict(parts.bins),
@@ -261,6 +282,8 @@ def job_settings(config: AppConfig, mapping: PlanarMapping, parts: CellCatalogue
         min_angle_confidence=config.job.min_angle_confidence,
         relooks=config.job.relooks,
         config_snapshot=config.model_dump(mode="json"),
+        drift=drift_settings(config, table),
+        on_drift=config.job.on_drift,
     )
 
 

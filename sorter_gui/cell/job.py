@@ -20,8 +20,9 @@ them and clears them aside.
 By concern: :mod:`~sorter_gui.cell.job_control` holds the state and the operator's controls,
 :mod:`~sorter_gui.cell.job_picking` the pick policy (re-looks, arm faults, grading),
 :mod:`~sorter_gui.cell.job_recorder` the records, :mod:`~sorter_gui.cell.job_tally` the counts
-and the summary, :mod:`~sorter_gui.cell.job_events` what the job reports; this module runs the
-rounds.
+and the summary, :mod:`~sorter_gui.cell.job_events` what the job reports,
+:mod:`~sorter_gui.cell.job_drift` each look checked for a camera that moved; this module runs
+the rounds.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from sorter_gui.cell.job_control import JobControl
+from sorter_gui.cell.job_drift import DriftGuard
 from sorter_gui.cell.job_events import JobEvents, PickOutcome, PlannedRound, subscribe
 from sorter_gui.cell.job_picking import RoundPicker
 from sorter_gui.cell.job_recorder import JobRecorder
@@ -88,6 +90,15 @@ class SortJob:
         self.control = JobControl(self.events, settings.retry_interval_s)
         self.recorder = JobRecorder(records, self.control, settings.frame_jpeg_quality)
         self.tally = JobTally(self.events)
+        self.drift = DriftGuard(
+            settings.drift,
+            settings.on_drift,
+            settings.mapping,
+            capture,
+            self.control,
+            self.recorder,
+            self.events,
+        )
         self._picker = RoundPicker(
             settings,
             arm,
@@ -259,6 +270,7 @@ class SortJob:
             "session": self.session,
             "settled": settled_counts(self.settled),
             "job_picks": status_counts(recorder.statuses),
+            "drift": self.drift.summary(),
         }
         recorder.close(self.state, self.summary, self.settings.retry_interval_s)
         self.events.finished.emit(self.summary)
@@ -276,15 +288,17 @@ class SortJob:
     # --- detection, planning ----------------------------------------------------------
 
     def _tasks(self, frame: Frame, round: int) -> list[PickTask]:
+        frame = self.drift.checked(frame)  # the camera where the mapping says, or paused
         detections = self._detect(frame.image)
-        return tasks_from_detections(
+        tasks = tasks_from_detections(
             detections,
-            self.settings.mapping,
+            self.drift.mapping,
             self.settings.bins,
             self.settings.grip_z_mm,
             id_prefix=f"r{round}p",
             names=self.settings.part_names,
         )
+        return self.drift.off_marks(tasks)
 
     def _plan_round(
         self, round: int, tasks: Sequence[PickTask], here: tuple[float, float]
@@ -298,7 +312,7 @@ class SortJob:
             problem, lambda s: self.events.generation.emit(round, s), lambda: self.control.stopping
         )
         self.control.check()
-        pixels = self.settings.mapping.table_to_pixel([here, *(t.drop[:2] for t in tasks)])
+        pixels = self.drift.mapping.table_to_pixel([here, *(t.drop[:2] for t in tasks)])
         start_px, *drops_px = ((float(u), float(v)) for u, v in pixels)
         planned = PlannedRound(
             round,

@@ -2,9 +2,12 @@
 
 The config is ``--config``, else the user's config file, else the shipped simulated cell.
 ``--json``: the last line of output is one JSON object (parts found/left, picks, per category,
-path lengths, phase times). A rotating log file goes to the user's log folder. ``--resume [N]``
-continues an interrupted, stopped or faulted job (the latest by default); ``sorter-job history``
-lists the jobs in the records (``--job N``: one job's picks and events).
+path lengths, phase times, ``drift``: each look checked against the table's fiducials and every
+time the camera was found moved). ``--on-drift accept|stop``: what a camera that moved does
+(default ``job.on_drift``; its ``pause`` stops here, with nobody to answer). A rotating log
+file goes to the user's log folder. ``--resume [N]`` continues an interrupted, stopped or
+faulted job (the latest by default); ``sorter-job history`` lists the jobs in the records
+(``--job N``: one job's picks and events).
 """
 
 from __future__ import annotations
@@ -16,13 +19,16 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from sorter_gui import cli_common, paths
+from sorter_gui.calibration.drift import DriftReading
 from sorter_gui.cell.backends import CellParts, build_cell, force_sim, records_file
 from sorter_gui.cell.history import job_data, job_table, jobs_data, jobs_table
 from sorter_gui.cell.job import SortJob
 from sorter_gui.cell.job_events import PickOutcome, PlannedRound, settled_text
+from sorter_gui.cell.job_settings import JobSettings
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.records import JobRecords, RecordsError
@@ -114,6 +120,10 @@ class Progress:
     def verified(self, round: int, frame: Frame, remaining: Sequence[PickTask]) -> None:
         self._say(f"verify: {len(remaining)} parts left")
 
+    def drift_checked(self, frame: Frame, reading: DriftReading) -> None:
+        if reading.moved or not reading.sure:
+            self._say(f"frame {frame.frame_id}: {reading.describe()}")
+
     def resumed(self, job_id: int, session: int, settled: Sequence[tuple[PickRecord, str]]) -> None:
         text = settled_text(settled) or "none open"
         self._say(f"resuming job {job_id} (run {session + 1}): earlier attempts settled: {text}")
@@ -144,6 +154,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--serve",
         action="store_true",
         help="wait for the line's commands over OPC UA ([opcua] endpoint; needs the [line] extra)",
+    )
+    p.add_argument(
+        "--on-drift",
+        choices=("accept", "stop"),
+        default=None,
+        help="the camera moved since calibration (its fiducials seen off): accept the "
+        "measured shift and go on, or stop the job to recalibrate (default: job.on_drift; "
+        "with no operator here its 'pause' stops)",
     )
     p.add_argument(
         "--resume",
@@ -239,7 +257,7 @@ def run_job(
         arm.connect()
         try:
             job = SortJob(
-                parts.job_settings(),
+                headless(parts.job_settings()),
                 capture=direct_capture(camera),
                 detect=parts.detector.detect,
                 plan_fn=plan_function(parts.config.planner),
@@ -254,6 +272,11 @@ def run_job(
     finally:
         guard.uninstall()
         camera.close()
+
+
+def headless(settings: JobSettings) -> JobSettings:
+    """No operator to answer a pause for a camera that moved: the job stops for it instead."""
+    return replace(settings, on_drift="stop") if settings.on_drift == "pause" else settings
 
 
 ARM_RETRY_S = 5.0
@@ -333,6 +356,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         config, source = load_config(args.config)
         if args.sim:
             config = force_sim(config)
+        if args.on_drift is not None:
+            config = config.model_copy(
+                update={"job": config.job.model_copy(update={"on_drift": args.on_drift})}
+            )
         if args.scene is not None:
             if not args.sim:
                 raise ConfigError("--scene needs --sim (a scene is a simulated table)")

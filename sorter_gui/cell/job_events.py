@@ -92,6 +92,7 @@ class JobEvents(SignalGroup):
     counts_changed = Signal(JobCounts)
     verified = Signal(int, Frame, tuple)  # round, frame, the tasks still on the table
     resumed = Signal(int, int, tuple)  # job id, session, the earlier attempts settled
+    drift_checked = Signal(Frame, object)  # a look, its calibration.drift.DriftReading
     finished = Signal(dict)  # the summary
 
 

@@ -58,6 +58,7 @@ class JobService(QObject):
     counts_changed = Signal(object)  # JobCounts
     verified = Signal(int, object, object)  # round, Frame, remaining tasks
     resumed = Signal(int, int, object)  # job id, session, settled earlier attempts
+    drift_checked = Signal(object, object)  # Frame, DriftReading (the camera against fiducials)
     finished = Signal(object)  # summary dict
     _run = Signal(object)
 
@@ -214,6 +215,16 @@ class JobService(QObject):
     def stop(self) -> None:
         if self.job is not None:
             self.job.stop()
+
+    @property
+    def drift_pending(self) -> bool:
+        """The job is paused for a camera that moved: the shift can be accepted."""
+        return self.job is not None and self.job.drift.pending is not None
+
+    def accept_drift(self) -> None:
+        """Accept the camera's measured shift: the job corrects its mapping and goes on."""
+        if self.job is not None:
+            self.job.drift.accept()
 
     def estop(self) -> None:
         """E-stop: mark the job (so it reads the aborted motion as an e-stop), then stop the

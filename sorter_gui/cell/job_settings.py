@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from sorter_gui.calibration.drift import DriftSettings
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.tasks import Point3
 from sorter_gui.domain.arm import ArmRecovery, PickParams, Pose
@@ -27,6 +28,7 @@ class ArmLane(Protocol):
     def reconnect(self) -> ArmRecovery: ...
 
 
+OnDrift = Literal["pause", "accept", "stop"]  # what a camera that moved does to the job
 Capture = Callable[[float], Frame]  # a frame taken at or after the given time.monotonic()
 Detect = Callable[[np.ndarray], list[Detection]]
 # the planner: a problem, a callback per generation, "should it stop?" → the plan
@@ -55,6 +57,10 @@ class JobSettings:
     # what Detection.category indexes (the detector's parts; the paper's by default)
     part_names: tuple[str, ...] = PAPER_PARTS
     reject_bin: Point3 | None = None  # where the parts the job gives up on go
+    # the fiducials every look is checked against (None: no check), and what a camera that
+    # moved does to the job: "pause" for the operator, "accept" the shift, or "stop"
+    drift: DriftSettings | None = None
+    on_drift: OnDrift = "pause"
 
     @property
     def last_round(self) -> int:

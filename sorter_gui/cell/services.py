@@ -85,7 +85,7 @@ class CellServices:
         self.parts.parts = parts
         self.planner.config = config.planner
         self.job.plan_fn = plan_function(config.planner)
-        self.job.settings = job_settings(config, self.parts.mapping, parts)
+        self.job.settings = job_settings(config, self.parts.mapping, parts, world)
         if records_file(config) != records_file(old):
             if self.records is not None:
                 self.records.close()

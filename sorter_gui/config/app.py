@@ -53,6 +53,22 @@ class CalibrationConfig(StrictModel):
         None, description="3x3 image pixel -> table mm homography"
     )
     angle_offset_deg: float = 0.0
+    fiducials: list[tuple[float, float]] | None = Field(
+        None,
+        description="printed marks at these table positions [[x_mm, y_mm], ...], in view and "
+        "clear of the parts, for the job to check that the camera has not moved (unset: the "
+        "simulated table's own marks; none on a real cell)",
+    )
+    fiducial_radius_mm: float = Field(
+        3.0, gt=0, le=50, description="the radius of a fiducial's black quadrants"
+    )
+    drift_tolerance_px: float = Field(
+        1.0,
+        gt=0,
+        le=50,
+        description="a camera whose fiducials are seen further than this from where the "
+        "calibration puts them has moved",
+    )
 
 
 class SimConfig(StrictModel):
@@ -107,6 +123,12 @@ class JobConfig(StrictModel):
         None,
         description="where the parts the job gives up on go (its retries spent): "
         "{x_mm, y_mm[, z_mm]} or the name of a [bins] table; unset: they stay on the table",
+    )
+    on_drift: Literal["pause", "accept", "stop"] = Field(
+        "pause",
+        description="the camera moved since calibration: pause for the operator (accept the "
+        "shift or recalibrate), accept it at once (the mapping corrected), or stop the job "
+        "(sorter-job, with no operator, stops where this says pause)",
     )
 
 

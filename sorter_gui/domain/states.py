@@ -97,3 +97,4 @@ class JobEventKind(enum.StrEnum):
 
     REJECTED = "rejected"
     SETTLED = "settled"
+    DRIFT = "drift"  # the camera moved since calibration, and what the job did about it

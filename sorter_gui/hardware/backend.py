@@ -66,6 +66,16 @@ class DrawsToolMarker(Protocol):
 
 
 @runtime_checkable
+class PrintedFiducials(Protocol):
+    """A table with fiducials printed on it, at known table positions (mm), this big (the radius
+    of their black quadrants, mm): where the config names none, the job checks the camera
+    against these."""
+
+    fiducials_mm: tuple[tuple[float, float], ...]
+    fiducial_radius_mm: float
+
+
+@runtime_checkable
 class KnowsOwnMapping(Protocol):
     """A camera whose pixel-to-table mapping is known without calibrating (a simulated one)."""
 

@@ -17,6 +17,7 @@ from sorter_gui.sim.camera import SimCamera
 from sorter_gui.sim.hostile import make_hostile_scene, settings_from_config
 from sorter_gui.sim.jaws import Jaws
 from sorter_gui.sim.looks import check_renderable
+from sorter_gui.sim.marks import DEFAULT_FIDUCIALS_MM
 from sorter_gui.sim.scene_file import SceneFileError, read_scene_file
 from sorter_gui.sim.world import DEFAULT_BINS, SimWorld, make_scene
 
@@ -24,7 +25,8 @@ from sorter_gui.sim.world import DEFAULT_BINS, SimWorld, make_scene
 def make_table(config: AppConfig, layout: TableLayout) -> SimWorld:
     """The simulated table of the cell's parts and bins (a :class:`ConfigError` naming the
     parts it cannot draw, a bad ``sim.parts`` or a bad ``sim.scene`` file). ``[sim] table``
-    chooses today's table (``apart``) or the hostile one, whose features each have their key."""
+    chooses today's table (``apart``) or the hostile one, whose features each have their key.
+    Its fiducials are ``calibration.fiducials``, else the simulated cell's own set."""
     try:
         names = check_renderable(layout.part_names, layout.where)
     except CatalogueError as exc:
@@ -46,6 +48,7 @@ def make_table(config: AppConfig, layout: TableLayout) -> SimWorld:
     except ValueError as exc:
         raise ConfigError(f"sim.parts = {sim.parts}: {exc}") from None
     arm = config.arm
+    marks = config.calibration.fiducials
     fingers = Jaws(arm.jaw_width_mm, arm.jaw_thickness_mm, arm.jaw_opening_mm)
     return SimWorld(
         scene,
@@ -55,6 +58,8 @@ def make_table(config: AppConfig, layout: TableLayout) -> SimWorld:
         part_bins=dict(layout.part_bins),
         jaws=fingers if settings.fingers else None,
         settings=settings,
+        fiducials_mm=DEFAULT_FIDUCIALS_MM if marks is None else marks,
+        fiducial_radius_mm=config.calibration.fiducial_radius_mm,
     )
 
 
