@@ -7,7 +7,9 @@ the tolerance, what ``on_drift`` says: ``pause`` until the operator accepts the 
 mapping is corrected by it and the job goes on) or resumes without accepting (the job looks
 again: a camera put back passes) or stops (to recalibrate, then resume the job); ``accept``
 the shift at once; ``stop`` the job as faulted (:class:`CameraMoved`), to be resumed once the
-camera is calibrated again. Each event is in the job's records and its summary.
+camera is calibrated again. A look that sees too few fiducials to say (covered, or the camera
+moved far) pauses too, without a shift to accept, and stops the job in the other two modes.
+Each event is in the job's records and its summary.
 
 The marks are the table's, never parts: a detection on a fiducial is dropped (both detectors
 see the printed marks as objects).
@@ -40,7 +42,7 @@ from sorter_gui.hardware.camera import CameraError, Frame
 log = logging.getLogger(__name__)
 
 # a detection this close to a fiducial (mm beyond its printed rim) is the mark, not a part
-MARK_CLEARANCE_MM = 3.0
+MARK_CLEARANCE_MM = 2.0
 
 
 class CameraMoved(CameraError):
@@ -73,7 +75,7 @@ class DriftGuard:
         self.checks = 0
         self.unsure = 0
         self.seconds: list[float] = []
-        self.log: list[dict[str, Any]] = []  # each time the camera was found moved
+        self.log: list[dict[str, Any]] = []  # each look that failed the check, and the outcome
 
     # --- any thread --------------------------------------------------------------------
     def accept(self) -> None:
@@ -91,17 +93,22 @@ class DriftGuard:
             return frame
         while True:
             reading = self._read(frame)
-            if not reading.moved:
+            if reading.sure and not reading.moved:
                 return frame
             why = reading.describe()
             log.warning("frame %d: %s", frame.frame_id, why)
-            if self.on_drift == "accept":
+            if reading.moved and self.on_drift == "accept":
                 self._correct(frame, reading, "accepted automatically")
                 return frame
-            if self.on_drift == "stop":
+            if self.on_drift != "pause":  # stop, or a camera that cannot be checked
                 self._note(frame, reading, "job stopped")
-                raise CameraMoved(f"{why}: recalibrate, then resume the job")
-            if self._pause(frame, reading, f"{why}: recalibrate, or accept the shift"):
+                then = "recalibrate" if reading.sure else "clear the fiducials or recalibrate"
+                raise CameraMoved(f"{why}: {then}, then resume the job")
+            if reading.sure:
+                reason = f"{why}: recalibrate, or accept the shift"
+            else:
+                reason = f"{why}: clear the fiducials and resume, or stop and recalibrate"
+            if self._pause(frame, reading, reason):
                 return frame
             frame = self._capture(time.monotonic())  # resumed as it was: look again
 
@@ -122,7 +129,7 @@ class DriftGuard:
             "checked": True,
             "looks": self.checks,
             "unsure": self.unsure,
-            "moved": len(self.log),
+            "moved": sum(1 for e in self.log if e["moved"]),
             "ms_median": round(ms[len(ms) // 2], 2) if ms else None,
             "ms_max": round(ms[-1], 2) if ms else None,
             "tolerance_px": self.settings.tolerance_px,
@@ -134,9 +141,7 @@ class DriftGuard:
         reading = measure_drift(frame.image, self.mapping, self.settings)
         self.checks += 1
         self.seconds.append(reading.seconds)
-        if not reading.sure:
-            self.unsure += 1
-            log.warning("frame %d: %s", frame.frame_id, reading.describe())
+        self.unsure += not reading.sure
         self._events.drift_checked.emit(frame, reading)
         return reading
 
@@ -145,7 +150,7 @@ class DriftGuard:
         control = self._control
         previous = control.state
         self._accepted.clear()
-        self.pending = reading
+        self.pending = reading if reading.moved else None  # only a measured shift is accepted
         self._recorder.state(RecordedState.PAUSED, reason)
         try:
             control.pause_until_resumed(reason)

@@ -12,12 +12,15 @@ import numpy as np
 
 from sorter_gui.sim.geometry import CameraGeometry
 
-#: the simulated cell's printed fiducials (table mm): one near each corner of the default
-#: camera's view, in the band the placed parts keep clear of (their margin)
+#: the simulated cell's printed fiducials (table mm): near each corner of the default camera's
+#: view and the middle of its long edges, in the band the placed parts keep clear of (their
+#: margin), so a camera bumped well off still sees two of them
 DEFAULT_FIDUCIALS_MM: tuple[tuple[float, float], ...] = (
     (292.0, 83.0),
+    (290.0, -3.5),
     (287.5, -90.5),
     (150.5, -86.5),
+    (153.0, 0.0),
     (155.5, 87.0),
 )
 DEFAULT_FIDUCIAL_RADIUS_MM = 3.0

@@ -1,4 +1,5 @@
-"""Job controls: Start, Pause/Resume, Stop, the always-visible E-STOP, progress and times."""
+"""Job controls: Start, Pause/Resume, Stop, the always-visible E-STOP, progress and times;
+Accept shift while the job is paused for a camera that moved since calibration."""
 
 from __future__ import annotations
 
@@ -21,6 +22,12 @@ class JobPanel(QWidget):
         self.pause_button = QPushButton("Pause")
         self.pause_button.setCheckable(True)
         self.stop_button = QPushButton("Stop")
+        self.accept_shift_button = QPushButton("Accept shift")
+        self.accept_shift_button.setToolTip(
+            "The camera moved since calibration (the reason in the status bar says how far): "
+            "go on with the mapping corrected by the measured shift. To recalibrate instead: "
+            "Stop, calibrate, then resume the job. Resume looks again (a camera put back passes)."
+        )
         self.estop_button = QPushButton("E-STOP")
         self.estop_button.setObjectName("estop")
         self.estop_button.setMinimumSize(120, 48)
@@ -39,7 +46,7 @@ class JobPanel(QWidget):
         self.state_label.setMinimumWidth(90)
 
         layout = QHBoxLayout(self)
-        for w in (self.start_button, self.pause_button, self.stop_button):
+        for w in (self.start_button, self.pause_button, self.stop_button, self.accept_shift_button):
             layout.addWidget(w)
         layout.addWidget(self.state_label)
         layout.addWidget(self.progress, 1)
@@ -50,6 +57,7 @@ class JobPanel(QWidget):
         self.start_button.clicked.connect(self._start)
         self.pause_button.toggled.connect(self._pause_toggled)
         self.stop_button.clicked.connect(job.stop)
+        self.accept_shift_button.clicked.connect(self._accept_shift)
         self.estop_button.clicked.connect(job.estop)
         self.estop_shortcut = QShortcut(QKeySequence(Qt.Key.Key_Escape), self)
         self.estop_shortcut.setContext(Qt.ShortcutContext.ApplicationShortcut)
@@ -80,6 +88,10 @@ class JobPanel(QWidget):
         else:
             self.job.resume()
             self.pause_button.setText("Pause")
+
+    def _accept_shift(self) -> None:
+        self.job.accept_drift()
+        self._update_buttons()
 
     @Slot(object, str)
     def on_state(self, state: JobState, reason: str) -> None:
@@ -119,6 +131,9 @@ class JobPanel(QWidget):
         self.start_button.setEnabled(not running)
         self.pause_button.setEnabled(running)
         self.stop_button.setEnabled(running)
+        drifted = running and self.job.drift_pending
+        self.accept_shift_button.setVisible(drifted)
+        self.accept_shift_button.setEnabled(drifted)
         self.estop_button.setEnabled(True)  # always
 
 
