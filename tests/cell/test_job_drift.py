@@ -104,7 +104,7 @@ def test_a_bumped_camera_pauses_the_job_before_the_next_pick_and_accept_corrects
     job, thread, summary = start(bumped, watch, records)
     try:
         wait_for(watch.paused_for_drift, budget)
-        state, reason = watch.states[-1]
+        _, reason = watch.states[-1]
         assert MOVED.match(reason) and reason.endswith("recalibrate, or accept the shift")
         assert job.drift.pending is not None
         # paused on the first look after the bump, and no pick was made from it
