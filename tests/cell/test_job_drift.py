@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import re
 import threading
-import time
 from dataclasses import replace
 
 import pytest
@@ -31,14 +30,16 @@ class Watch:
         self.states: list[tuple[JobState, str]] = []
         self.looks: list[tuple[tuple[float, float], bool]] = []  # true shift, check tripped
         self.picks_after_bumped_look = 0
-        self.lock = threading.Lock()
+        self.changed = threading.Condition()
 
     def state_changed(self, state, reason):  # type: ignore[no-untyped-def]
-        with self.lock:
+        with self.changed:
             self.states.append((state, reason))
+            self.changed.notify_all()
 
     def drift_checked(self, frame, reading):  # type: ignore[no-untyped-def]
-        self.looks.append((self.world.camera_shift_px(), reading.moved))
+        with self.changed:
+            self.looks.append((self.world.camera_shift_px(), reading.moved))
 
     def pick_changed(self, outcome):  # type: ignore[no-untyped-def]
         bumped_look = any(shift != (0.0, 0.0) for shift, _ in self.looks)
@@ -48,8 +49,11 @@ class Watch:
     accepted = False
 
     def paused_for_drift(self) -> bool:
-        with self.lock:
-            return bool(self.states) and self.states[-1][0] is JobState.PAUSED
+        return bool(self.states) and self.states[-1][0] is JobState.PAUSED
+
+    def wait_for(self, condition, timeout_s: float) -> None:  # type: ignore[no-untyped-def]
+        with self.changed:
+            assert self.changed.wait_for(condition, timeout_s), "timed out"
 
 
 @pytest.fixture
@@ -81,13 +85,6 @@ def start(parts: CellParts, watch: Watch, records=None, **settings):  # type: ig
     return job, thread, done
 
 
-def wait_for(condition, timeout_s: float) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.01)  # polling a job in another thread; the timeout is the sim's own
-
-
 def finish(parts: CellParts, thread: threading.Thread, budget: float) -> None:
     thread.join(budget)
     parts.arm.close()
@@ -103,7 +100,7 @@ def test_a_bumped_camera_pauses_the_job_before_the_next_pick_and_accept_corrects
     records = JobRecords(tmp_path / "drift.sqlite")
     job, thread, summary = start(bumped, watch, records)
     try:
-        wait_for(watch.paused_for_drift, budget)
+        watch.wait_for(watch.paused_for_drift, budget)
         _, reason = watch.states[-1]
         assert MOVED.match(reason) and reason.endswith("recalibrate, or accept the shift")
         assert job.drift.pending is not None
@@ -114,7 +111,7 @@ def test_a_bumped_camera_pauses_the_job_before_the_next_pick_and_accept_corrects
         # resumed without accepting: the job looks again, and the camera is still off
         looks = len(watch.looks)
         job.resume()
-        wait_for(lambda: len(watch.looks) > looks and watch.paused_for_drift(), budget)
+        watch.wait_for(lambda: len(watch.looks) > looks and watch.paused_for_drift(), budget)
         watch.accepted = True
         job.drift.accept()
     finally:
