@@ -5,19 +5,26 @@ can fail). The bump here is 25 px (3.6 mm): beyond the sim's 3 mm astray line.""
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
+import sys
 import threading
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
+from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.backends import CellParts, build_cell
 from sorter_gui.cell.job import SortJob
-from sorter_gui.cell.job_cli import DirectArm, direct_capture
+from sorter_gui.cell.job_cli import DirectArm, direct_capture, headless
+from sorter_gui.cell.job_settings import JobSettings
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.cell.records import JobRecords
+from sorter_gui.config import save_toml
 from sorter_gui.domain.states import JobEventKind, JobState, PickStatus
-from sorter_gui.sim.cell_config import job_budget_s
+from sorter_gui.sim.cell_config import job_budget_s, sim_config
 
 MOVED = re.compile(r"camera moved 2\d\.\d px \(3\.\d mm\) since calibration \(\d of 6 fiducials\)")
 
@@ -173,3 +180,27 @@ def test_the_fiducials_are_never_picked(parts: CellParts) -> None:
     finish(parts, thread, job_budget_s(parts.arm, parts.config, 6))
     assert summary["state"] == "done" and summary["reason"] == "table clear", summary
     assert summary["parts_found"] == 6 and summary["drift"]["moved"] == 0
+
+
+def test_sorter_job_accepts_on_the_flag_and_reports_the_event_in_json(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.02, seed=1)
+    bump = {"bump_px": 25.0, "bump_at_pick": 1}
+    path = tmp_path / "cell.toml"
+    save_toml(path, config.model_copy(update={"sim": config.sim.model_copy(update=bump)}))
+    cli = [sys.executable, "-m", "sorter_gui.cell.job_cli", "--config", str(path), "--json"]
+    proc = subprocess.run(
+        [*cli, "--on-drift", "accept"], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    (event,) = summary["drift"]["events"]
+    assert event["action"] == "accepted automatically: mapping corrected"
+    assert 24.0 < event["shift_px"] < 26.0 and len(event["fiducials_seen"]) >= 2
+    assert re.search(r"frame \d+: camera moved 2\d\.\d px", proc.stderr)  # the progress line
+
+
+def test_with_no_operator_a_pause_stops_the_job() -> None:
+    settings = JobSettings(mapping=PlanarMapping(np.eye(3)), bins={}, grip_z_mm=0.0,
+                           approach_z_mm=0.0, dwell_s=0.0)  # fmt: skip
+    assert headless(settings).on_drift == "stop"
+    assert headless(replace(settings, on_drift="accept")).on_drift == "accept"
