@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 from sorter_gui import shipped
-from sorter_gui.calibration.drift import measure_drift
+from sorter_gui.calibration.drift import fiducial_pixels, fiducial_radii_px, measure_drift
+from sorter_gui.calibration.fiducials import blank_fiducials
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.backends import CellParts, build_cell, force_sim
 from sorter_gui.cell.job import SortJob
@@ -85,6 +86,8 @@ def frame_trials(seed: int, args: argparse.Namespace) -> list[dict[str, Any]]:
     settings = parts.job_settings().drift
     assert settings is not None, "the simulated cell has fiducials"
     mapping = parts.mapping
+    centres = fiducial_pixels(mapping, settings.fiducials_mm)
+    radii = fiducial_radii_px(mapping, centres, settings.radius_mm)
     rng = np.random.default_rng(seed)
     out = []
     for i in range(args.frames):
@@ -96,6 +99,9 @@ def frame_trials(seed: int, args: argparse.Namespace) -> list[dict[str, Any]]:
         for shift in ((0.0, 0.0), bump):
             image = camera.render(replace(snap, shift_px=shift), 1000 * seed + i)  # type: ignore[attr-defined]
             reading = measure_drift(image, mapping, settings)
+            t0 = time.perf_counter()
+            blank_fiducials(image, centres, radii)  # what the detector is given
+            blank_ms = 1000 * (time.perf_counter() - t0)
             out.append(
                 {
                     "seed": seed,
@@ -105,6 +111,7 @@ def frame_trials(seed: int, args: argparse.Namespace) -> list[dict[str, Any]]:
                     "shift_px": reading.shift_px,
                     "error_px": math.dist(reading.offset_px, shift),
                     "ms": 1000 * reading.seconds,
+                    "blank_ms": blank_ms,
                 }
             )
     return out
@@ -181,17 +188,19 @@ def frames_table(frames: list[dict[str, Any]], args: argparse.Namespace) -> list
     clean = [f for f in frames if not f["bumped"]]
     bumped = [f for f in frames if f["bumped"]]
     ms = sorted(f["ms"] for f in frames)
+    blank = sorted(f["blank_ms"] for f in frames)
     return [
         "| frames | clean: false alarms | clean: not checked | clean: largest shift seen | "
         f"bumped {args.bump_px:g} px: noticed | shift error (median / worst) | check ms "
-        "(median / p95) |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
+        "(median / p95) | marks painted over, ms (median) |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
         f"| {len(frames)} | {sum(f['moved'] for f in clean)} / {len(clean)} | "
         f"{sum(not f['sure'] for f in clean)} | {max(f['shift_px'] for f in clean):.2f} px | "
         f"{sum(f['moved'] for f in bumped)} / {len(bumped)} | "
         f"{statistics.median(f['error_px'] for f in bumped):.2f} / "
         f"{max(f['error_px'] for f in bumped):.2f} px | "
-        f"{statistics.median(ms):.1f} / {ms[int(0.95 * (len(ms) - 1))]:.1f} |",
+        f"{statistics.median(ms):.1f} / {float(np.percentile(ms, 95)):.1f} | "
+        f"{statistics.median(blank):.1f} |",
     ]
 
 
@@ -200,8 +209,8 @@ def jobs_table(jobs: list[dict[str, Any]]) -> list[str]:
         "| bump | check | jobs | noticed at the first look after the bump (jobs bumped before "
         "a look) | false alarms "
         "(clean looks) | worst calibration error after the bump | looks > 3 mm off | "
-        "sim grasps > 3 mm off | s / job |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+        "sim grasps > 3 mm off (any cause) | check ms in the job (median) | s / job |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     keys = sorted({(j["bump_px"], j["check"]) for j in jobs}, key=lambda k: (k[0], not k[1]))
     for bump, check in keys:
@@ -218,6 +227,7 @@ def jobs_table(jobs: list[dict[str, Any]]) -> list[str]:
         lines.append(
             f"| {bump:g} px | {'on' if check else 'off'} | {len(runs)} | {noticed} | {alarms} | "
             f"{worst:.2f} mm | {off} | {sum(j['astray'] for j in runs)} | "
+            f"{statistics.median(j['drift']['ms_median'] for j in runs):.1f} | "
             f"{statistics.mean(j['seconds'] for j in runs):.1f} |"
         )
     return lines
@@ -229,11 +239,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=3000)
     ap.add_argument("--bump-px", type=float, default=2.0, help="the camera's bump (pixels)")
     ap.add_argument("--also-bump-px", type=float, default=None, help="a second, larger bump")
-    ap.add_argument("--bump-at-pick", type=int, default=4, help="after so many parts lifted")
+    ap.add_argument("--bump-at-pick", type=int, default=1, help="after so many parts lifted")
     ap.add_argument("--parts", type=int, default=12)
     ap.add_argument("--strangers", type=int, default=3)
     ap.add_argument("--frames", type=int, default=6, help="clean + bumped frames per table")
-    ap.add_argument("--detector", choices=("classic", "diffddet"), default="classic")
+    ap.add_argument("--detector", choices=("classic", "diffddet"), default="diffddet")
     ap.add_argument("--baseline", action="store_true", help="each job again, the check off")
     ap.add_argument("--config", type=Path, default=shipped.config_file(), help="cell config")
     ap.add_argument("--json", type=Path, default=None, help="also write every trial")

@@ -107,7 +107,10 @@ def fiducial_pixels(mapping: PlanarMapping, fiducials_mm: Sequence[Point2]) -> n
     return mapping.table_to_pixel(np.asarray(fiducials_mm, float).reshape(-1, 2))
 
 
-def _radii_px(mapping: PlanarMapping, expected_px: np.ndarray, radius_mm: float) -> list[float]:
+def fiducial_radii_px(
+    mapping: PlanarMapping, expected_px: np.ndarray, radius_mm: float
+) -> list[float]:
+    """How big each fiducial shows at its pixel (its black quadrants' radius, px)."""
     return [
         radius_mm / math.sqrt(abs(float(np.linalg.det(mapping.jacobian(u, v)))))
         for u, v in expected_px
@@ -158,7 +161,9 @@ def measure_drift(
     expected = fiducial_pixels(mapping, marks)
     hits: list[FiducialHit] = []
     if len(marks):
-        hits = _seen(image, expected, _radii_px(mapping, expected, settings.radius_mm), settings)
+        hits = _seen(
+            image, expected, fiducial_radii_px(mapping, expected, settings.radius_mm), settings
+        )
     calibrated = apply_homography(mapping.table_to_pixel_h, marks)  # ideal pixels
     found = None
     if hits:

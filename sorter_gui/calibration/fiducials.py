@@ -60,3 +60,29 @@ def locate_fiducials(
         if math.hypot(hu - u, hv - v) <= search_px:
             hits.append(FiducialHit(index, hu, hv, hit.score))
     return hits
+
+
+def blank_fiducials(
+    image: np.ndarray,
+    centres_px: Sequence[tuple[float, float]] | np.ndarray,
+    radius_px: Sequence[float],
+    margin_px: float = 3.0,
+) -> np.ndarray:
+    """A copy of ``image`` with each fiducial (its white rim too, plus ``margin_px``) painted
+    over in the median colour of a ring just outside it, so a detector never sees the marks
+    (both detectors take them for objects, and they draw a diffusion detector's proposals)."""
+    out = image.copy()
+    h, w = out.shape[:2]
+    for (u, v), r in zip(np.asarray(centres_px, float), radius_px, strict=True):
+        reach = 1.25 * r + margin_px
+        x0, y0 = max(math.floor(u - reach - 6), 0), max(math.floor(v - reach - 6), 0)
+        x1, y1 = min(math.ceil(u + reach + 7), w), min(math.ceil(v + reach + 7), h)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        crop = out[y0:y1, x0:x1]
+        yy, xx = np.ogrid[y0:y1, x0:x1]
+        d = np.hypot(xx - u, yy - v)
+        ring = crop[(d > reach + 1) & (d < reach + 5)]
+        if len(ring):
+            crop[d <= reach] = np.median(ring, axis=0)
+    return out

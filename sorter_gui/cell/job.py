@@ -289,7 +289,7 @@ class SortJob:
 
     def _tasks(self, frame: Frame, round: int) -> list[PickTask]:
         frame = self.drift.checked(frame)  # the camera where the mapping says, or paused
-        detections = self._detect(frame.image)
+        detections = self._detect(self.drift.for_detector(frame))  # the fiducials painted over
         tasks = tasks_from_detections(
             detections,
             self.drift.mapping,

@@ -11,8 +11,9 @@ camera is calibrated again. A look that sees too few fiducials to say (covered, 
 moved far) pauses too, without a shift to accept, and stops the job in the other two modes.
 Each event is in the job's records and its summary.
 
-The marks are the table's, never parts: a detection on a fiducial is dropped (both detectors
-see the printed marks as objects).
+The marks are the table's, never parts: the detector is given the frame with the marks painted
+over (both detectors see them as objects, and they draw a diffusion detector's proposals away
+from the parts), and a detection on a mark is dropped all the same.
 """
 
 from __future__ import annotations
@@ -24,12 +25,17 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from sorter_gui.calibration.drift import (
     DriftReading,
     DriftSettings,
     corrected_mapping,
+    fiducial_pixels,
+    fiducial_radii_px,
     measure_drift,
 )
+from sorter_gui.calibration.fiducials import blank_fiducials
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_events import JobEvents
@@ -111,6 +117,14 @@ class DriftGuard:
             if self._pause(frame, reading, reason):
                 return frame
             frame = self._capture(time.monotonic())  # resumed as it was: look again
+
+    def for_detector(self, frame: Frame) -> np.ndarray:
+        """The frame's image as the detector gets it: the fiducials painted over."""
+        if self.settings is None or not self.settings.fiducials_mm:
+            return frame.image
+        centres = fiducial_pixels(self.mapping, self.settings.fiducials_mm)
+        radii = fiducial_radii_px(self.mapping, centres, self.settings.radius_mm)
+        return blank_fiducials(frame.image, centres, radii)
 
     def off_marks(self, tasks: Sequence[PickTask]) -> list[PickTask]:
         """The tasks that are not a fiducial seen as a part."""
