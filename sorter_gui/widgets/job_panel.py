@@ -65,6 +65,7 @@ class JobPanel(QWidget):
         job.state_changed.connect(self.on_state)
         job.counts_changed.connect(self.on_counts)
         self._counts = JobCounts()  # the job's, as last reported (it holds them)
+        self._state = JobState.IDLE  # as last reported
         self._clock = QTimer(self)
         self._clock.timeout.connect(self._tick)
         self._clock.start(500)
@@ -95,6 +96,7 @@ class JobPanel(QWidget):
 
     @Slot(object, str)
     def on_state(self, state: JobState, reason: str) -> None:
+        self._state = state
         self.state_label.setText(state)
         self.state_label.setToolTip(reason)
         if state.finished:
@@ -131,7 +133,8 @@ class JobPanel(QWidget):
         self.start_button.setEnabled(not running)
         self.pause_button.setEnabled(running)
         self.stop_button.setEnabled(running)
-        drifted = running and self.job.drift_pending
+        # the shift is set before the pause is shown: offered once the pause has arrived here
+        drifted = running and self._state is JobState.PAUSED and self.job.drift_pending
         self.accept_shift_button.setVisible(drifted)
         self.accept_shift_button.setEnabled(drifted)
         self.estop_button.setEnabled(True)  # always
