@@ -9,7 +9,7 @@ cell's fiducials and tolerance):
   arm's shadow somewhere over the table, once as calibrated and once bumped by ``--bump-px`` in
   a random direction: false alarms on the clean frames, bumps noticed, the shift's error, ms.
 - jobs: seeded sorting jobs (``SortJob`` as ``sorter-job`` builds it, the arm's clock sped up,
-  ``on_drift = "accept"``) whose camera is bumped once ``--bump-at-pick`` parts were lifted.
+  ``on_drift = "accept"``) whose camera is bumped once ``--bump-at-pick`` grasps were tried.
   Each look the job takes is scored against the sim's truth: the camera's true shift then,
   whether the check tripped, and how far the mapping the job used for that look puts each
   detection from where it truly is (mm: the calibration's share of a pick's error, the
@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=3000)
     ap.add_argument("--bump-px", type=float, default=2.0, help="the camera's bump (pixels)")
     ap.add_argument("--also-bump-px", type=float, default=None, help="a second, larger bump")
-    ap.add_argument("--bump-at-pick", type=int, default=1, help="after so many parts lifted")
+    ap.add_argument("--bump-at-pick", type=int, default=4, help="after so many grasps tried")
     ap.add_argument("--parts", type=int, default=12)
     ap.add_argument("--strangers", type=int, default=3)
     ap.add_argument("--frames", type=int, default=6, help="clean + bumped frames per table")
@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         f"Bumped camera on hostile simulated tables: seeds {seeds[0]}..{seeds[-1]}, "
         f"{args.parts} parts and {args.strangers} strangers, detector {args.detector}, bump "
-        f"after {args.bump_at_pick} parts lifted; "
+        f"after {args.bump_at_pick} grasps; "
         f"CPU {platform.processor() or platform.machine()}, "
         f"load {load[0]:.1f} / {load[1]:.1f} (1 / 5 min).",
         "",

@@ -50,7 +50,8 @@ class TableLook:
     (fraction, blue against red), both over ``drift_picks`` grasps; ``arm_shadow``: darkness of
     the arm's shadow (0..1); ``flicker``: exposure gain noise per frame (sigma, fraction);
     ``glints``: specular highlights on metal (0..1); ``bump_px``: the camera's image shift
-    (dx, dy pixels) once ``bump_at_pick`` grasps have been made (0, 0: never bumped)."""
+    (dx, dy pixels) once ``bump_at_pick`` grasps have been tried, missed ones too (0, 0: never
+    bumped)."""
 
     background: str = "mat"
     light_drift: float = 0.0

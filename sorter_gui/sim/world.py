@@ -254,7 +254,9 @@ class SimWorld:
 
     def _shift(self) -> tuple[float, float]:
         look = self.look
-        if look is None or not look.bump_at_pick or self._stats.grasps < look.bump_at_pick:
+        # every closing of the jaws counts, a miss too: the bump is the arm's, not the detector's
+        tried = self._stats.grasps + self._stats.misses
+        if look is None or not look.bump_at_pick or tried < look.bump_at_pick:
             return (0.0, 0.0)
         return look.bump_px
 
