@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=3000)
     ap.add_argument("--bump-px", type=float, default=2.0, help="the camera's bump (pixels)")
     ap.add_argument("--also-bump-px", type=float, default=None, help="a second, larger bump")
-    ap.add_argument("--bump-at-pick", type=int, default=4, help="after so many grasps tried")
+    ap.add_argument("--bump-at-pick", type=int, default=1, help="after so many grasps tried")
     ap.add_argument("--parts", type=int, default=12)
     ap.add_argument("--strangers", type=int, default=3)
     ap.add_argument("--frames", type=int, default=6, help="clean + bumped frames per table")
