@@ -20,8 +20,9 @@ them and clears them aside.
 By concern: :mod:`~sorter_gui.cell.job_control` holds the state and the operator's controls,
 :mod:`~sorter_gui.cell.job_picking` the pick policy (re-looks, arm faults, grading),
 :mod:`~sorter_gui.cell.job_recorder` the records, :mod:`~sorter_gui.cell.job_tally` the counts
-and the summary, :mod:`~sorter_gui.cell.job_events` what the job reports; this module runs the
-rounds.
+and the summary, :mod:`~sorter_gui.cell.job_events` what the job reports,
+:mod:`~sorter_gui.cell.job_drift` each look checked for a camera that moved; this module runs
+the rounds.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from typing import Any
 
 from sorter_gui.cell.grasp_room import LeftReason, TableLook
 from sorter_gui.cell.job_control import JobControl
+from sorter_gui.cell.job_drift import DriftGuard
 from sorter_gui.cell.job_events import JobEvents, PickOutcome, PlannedRound, subscribe
 from sorter_gui.cell.job_looks import Looker, left_parts, stranger_entry
 from sorter_gui.cell.job_picking import RoundPicker
@@ -93,6 +95,15 @@ class SortJob:
         self.control = JobControl(self.events, settings.retry_interval_s)
         self.recorder = JobRecorder(records, self.control, settings.frame_jpeg_quality)
         self.tally = JobTally(self.events)
+        self.drift = DriftGuard(
+            settings.drift,
+            settings.on_drift,
+            settings.mapping,
+            capture,
+            self.control,
+            self.recorder,
+            self.events,
+        )
         self._picker = RoundPicker(
             settings,
             arm,
@@ -292,9 +303,10 @@ class SortJob:
             "job_picks": status_counts(recorder.statuses),
             "obstacles": [] if look is None else [stranger_entry(s) for s in look.strangers],
             "pushes": list(self._singulator.tried),
+            "drift": self.drift.summary(),
         }
         if self.state is JobState.NEEDS_OPERATOR and look is not None and frame is not None:
-            self.summary["left"] = left_parts(look, self.settings.mapping)
+            self.summary["left"] = left_parts(look, self.drift.mapping)
             # the frame is in the records as this round's (the last look's)
             self.summary["left_frame"] = {"round": self._looked_round, "frame_id": frame.frame_id}
         recorder.close(self.state, self.summary, self.settings.retry_interval_s)
@@ -332,7 +344,7 @@ class SortJob:
     def _needs_operator(
         self, frame: Frame | None, look: TableLook | None, rounds: int, retries: int
     ) -> None:
-        left = [] if look is None else left_parts(look, self.settings.mapping)
+        left = [] if look is None else left_parts(look, self.drift.mapping)
         counts: dict[str, int] = {}
         for entry in left:
             counts[entry["reason"]] = counts.get(entry["reason"], 0) + 1
@@ -360,7 +372,11 @@ class SortJob:
         return [p.task for p in self._look(frame, round).parts]
 
     def _look(self, frame: Frame, round: int) -> TableLook:
-        look = self._looker.look(self._detect(frame.image), frame.image, f"r{round}p")
+        frame = self.drift.checked(frame)  # the camera where the mapping says, or paused
+        self._looker.mapping = self.drift.mapping  # an accepted shift corrects every look
+        image = self.drift.for_detector(frame)  # the fiducials painted over: not parts, not clutter
+        detections = self.drift.off_marks(self._detect(image))
+        look = self._looker.look(detections, image, f"r{round}p")
         if self.settings.room is None or not self._misses:
             return look
         # a part grasped at every retry where it lies now is left to a person, so the job can
@@ -392,7 +408,7 @@ class SortJob:
             problem, lambda s: self.events.generation.emit(round, s), lambda: self.control.stopping
         )
         self.control.check()
-        pixels = self.settings.mapping.table_to_pixel([here, *(t.drop[:2] for t in tasks)])
+        pixels = self.drift.mapping.table_to_pixel([here, *(t.drop[:2] for t in tasks)])
         start_px, *drops_px = ((float(u), float(v)) for u, v in pixels)
         planned = PlannedRound(
             round,

@@ -95,6 +95,7 @@ class JobEvents(SignalGroup):
     looked = Signal(int, Frame, object)
     needs_operator = Signal(Frame, tuple)  # the last frame, each part left (a dict) and why
     resumed = Signal(int, int, tuple)  # job id, session, the earlier attempts settled
+    drift_checked = Signal(Frame, object)  # a look, its calibration.drift.DriftReading
     finished = Signal(dict)  # the summary
 
 

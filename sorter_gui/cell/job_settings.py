@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from sorter_gui.calibration.drift import DriftSettings
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.grasp_room import RoomSettings
 from sorter_gui.cell.tasks import Point3
@@ -30,6 +31,7 @@ class ArmLane(Protocol):
     def reconnect(self) -> ArmRecovery: ...
 
 
+OnDrift = Literal["pause", "accept", "stop"]  # what a camera that moved does to the job
 Capture = Callable[[float], Frame]  # a frame taken at or after the given time.monotonic()
 Detect = Callable[[np.ndarray], list[Detection]]
 # the planner: a problem, a callback per generation, "should it stop?" → the plan
@@ -64,6 +66,10 @@ class JobSettings:
     push_height_mm: float = 1.0  # the closed jaws slide this far above grip_z_mm
     # rounds that pick parts deferred until then, on top of the retries
     max_deferred_rounds: int = 12
+    # the fiducials every look is checked against (None: no check), and what a camera that
+    # moved does to the job: "pause" for the operator, "accept" the shift, or "stop"
+    drift: DriftSettings | None = None
+    on_drift: OnDrift = "pause"
 
     @property
     def last_round(self) -> int:

@@ -109,3 +109,4 @@ class JobEventKind(enum.StrEnum):
     OBSTACLE = "obstacle"  # a stranger seen on the table (never picked)
     SINGULATED = "singulated"  # a push that separates a cluster
     NEEDS_OPERATOR = "needs operator"  # what is left, and why
+    DRIFT = "drift"  # the camera moved since calibration, and what the job did about it
