@@ -15,6 +15,7 @@ from pathlib import Path
 
 from sorter_gui import paths
 from sorter_gui.calibration.drift import DriftSettings
+from sorter_gui.calibration.fiducial_mask import FiducialMask
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.calibration.store import (
     ArmIdentity,
@@ -262,6 +263,15 @@ def drift_settings(config: AppConfig, table: SimulatedTable | None) -> DriftSett
     if not marks:
         return None
     return DriftSettings(tuple(marks), radius, cal.drift_tolerance_px)
+
+
+def fiducial_mask(parts: CellParts) -> FiducialMask | None:
+    """The cell's fiducials where its calibration puts them, kept out of live detection and
+    Teach's pre-labels (the job keeps them out where its own mapping puts them)."""
+    drift = drift_settings(parts.config, parts.world)
+    if drift is None:
+        return None
+    return FiducialMask(drift.fiducials_mm, drift.radius_mm, parts.mapping)
 
 
 def job_settings(

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from PySide6.QtCore import QObject, QThread, Signal, Slot
 
+from sorter_gui.calibration.fiducial_mask import FiducialMask
 from sorter_gui.cell.threads import start_worker, stop_thread
 from sorter_gui.hardware.camera import Frame
 from sorter_gui.vision.detection import Detection, Detector
@@ -33,14 +34,26 @@ class DetectionResult:
     latency_s: float
 
 
+def detect_off_marks(
+    detector: Detector, image: np.ndarray, mask: FiducialMask | None
+) -> list[Detection]:
+    """``detector``'s detections in ``image``, none of them a fiducial of ``mask``."""
+    if mask is None:
+        return detector.detect(image)
+    return mask.off_marks(detector.detect(mask.paint(image)))
+
+
 class DetectWorker(QObject):
     result_ready = Signal(object)  # DetectionResult
     error = Signal(str)
     _wake = Signal()
 
-    def __init__(self, detector: Detector, lock: threading.Lock) -> None:
+    def __init__(
+        self, detector: Detector, lock: threading.Lock, mask: FiducialMask | None = None
+    ) -> None:
         super().__init__()
         self._detector = detector
+        self._mask = mask
         self._detector_lock = lock
         self._pending: Frame | None = None
         self._scheduled = False
@@ -69,7 +82,7 @@ class DetectWorker(QObject):
         t0 = time.monotonic()
         try:
             with self._detector_lock:
-                detections = self._detector.detect(frame.image)
+                detections = detect_off_marks(self._detector, frame.image, self._mask)
         except Exception as exc:  # a broken detector must not kill the thread
             log.exception("live detection failed")
             self.error.emit(f"detector: {exc}")
@@ -86,9 +99,16 @@ class DetectorService(QObject):
     result_ready = Signal(object)
     error = Signal(str)
 
-    def __init__(self, detector: Detector, parent: QObject | None = None) -> None:
+    def __init__(
+        self,
+        detector: Detector,
+        parent: QObject | None = None,
+        mask: FiducialMask | None = None,
+    ) -> None:
+        """``mask``: the table's fiducials, kept out of every detection."""
         super().__init__(parent)
         self.detector = detector
+        self.mask = mask
         self._lock = threading.Lock()
         self._worker: DetectWorker | None = None
         self._thread: QThread | None = None
@@ -102,7 +122,7 @@ class DetectorService(QObject):
     def start(self) -> None:
         if self.running:
             return
-        self._worker = DetectWorker(self.detector, self._lock)
+        self._worker = DetectWorker(self.detector, self._lock, self.mask)
         self._worker.result_ready.connect(self._on_result)
         self._worker.error.connect(self.error)
         self._thread = start_worker(self._worker, "detector")
@@ -134,6 +154,6 @@ class DetectorService(QObject):
         """Detect in the calling thread (the job's), never concurrently with live detection."""
         t0 = time.monotonic()
         with self._lock:
-            detections = self.detector.detect(image)
+            detections = detect_off_marks(self.detector, image, self.mask)
         self.last_latency_s = time.monotonic() - t0
         return detections

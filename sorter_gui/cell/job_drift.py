@@ -19,7 +19,6 @@ from the parts), and a detection on a mark is dropped all the same.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections.abc import Sequence
@@ -31,11 +30,9 @@ from sorter_gui.calibration.drift import (
     DriftReading,
     DriftSettings,
     corrected_mapping,
-    fiducial_pixels,
-    fiducial_radii_px,
     measure_drift,
 )
-from sorter_gui.calibration.fiducials import blank_fiducials
+from sorter_gui.calibration.fiducial_mask import FiducialMask
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_events import JobEvents
@@ -46,9 +43,6 @@ from sorter_gui.hardware.camera import CameraError, Frame
 from sorter_gui.vision.detection import Detection
 
 log = logging.getLogger(__name__)
-
-# a detection this close to a fiducial (mm beyond its printed rim) is the mark, not a part
-MARK_CLEARANCE_MM = 2.0
 
 
 class CameraMoved(CameraError):
@@ -118,26 +112,21 @@ class DriftGuard:
                 return frame
             frame = self._capture(time.monotonic())  # resumed as it was: look again
 
+    def mask(self) -> FiducialMask | None:
+        """The fiducials where the job's mapping (corrected by an accepted shift) puts them."""
+        if self.settings is None or not self.settings.fiducials_mm:
+            return None
+        return FiducialMask(self.settings.fiducials_mm, self.settings.radius_mm, self.mapping)
+
     def for_detector(self, frame: Frame) -> np.ndarray:
         """The frame's image as the detector gets it: the fiducials painted over."""
-        if self.settings is None or not self.settings.fiducials_mm:
-            return frame.image
-        centres = fiducial_pixels(self.mapping, self.settings.fiducials_mm)
-        radii = fiducial_radii_px(self.mapping, centres, self.settings.radius_mm)
-        return blank_fiducials(frame.image, centres, radii)
+        mask = self.mask()
+        return frame.image if mask is None else mask.paint(frame.image)
 
     def off_marks(self, detections: Sequence[Detection]) -> list[Detection]:
         """The detections that are not a fiducial seen as a part (or as a stranger)."""
-        if self.settings is None or not self.settings.fiducials_mm or not detections:
-            return list(detections)
-        reach = 1.25 * self.settings.radius_mm + MARK_CLEARANCE_MM
-        marks = self.settings.fiducials_mm
-        centres = self.mapping.pixel_to_table([d.center for d in detections])
-        return [
-            d
-            for d, c in zip(detections, centres, strict=True)
-            if all(math.dist((float(c[0]), float(c[1])), m) > reach for m in marks)
-        ]
+        mask = self.mask()
+        return list(detections) if mask is None else mask.off_marks(detections)
 
     def summary(self) -> dict[str, Any]:
         """For the job's summary: how many looks were checked, at what cost, what was found."""

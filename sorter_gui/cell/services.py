@@ -10,6 +10,7 @@ from sorter_gui.cell.arm_service import ArmService
 from sorter_gui.cell.backends import (
     CellParts,
     describe_detector,
+    fiducial_mask,
     job_settings,
     make_arm,
     make_detector,
@@ -144,7 +145,7 @@ def make_services(
     config = parts.config
     records = JobRecords(records_file(config))
     camera = CameraService(parts.camera, preview_width=preview_width)
-    detector = DetectorService(parts.detector)
+    detector = DetectorService(parts.detector, mask=fiducial_mask(parts))
     planner = PlannerService(config.planner)
     factory = None
     if arm_backend(config.arm.backend).reconnects:

@@ -1,0 +1,33 @@
+"""The sim table's printed fiducials never reach the live view or Teach's pre-labels as parts:
+the detector service paints them over and drops a detection on one."""
+
+from __future__ import annotations
+
+import math
+
+from sorter_gui.cell.backends import build_cell, fiducial_mask
+from sorter_gui.cell.detector_service import detect_off_marks
+from sorter_gui.sim.cell_config import sim_config
+
+
+def test_the_fiducials_are_kept_out_of_detection(tmp_path):
+    parts = build_cell(sim_config(tmp_path / "jobs.sqlite", parts=4, seed=0))
+    mask = fiducial_mask(parts)
+    assert mask is not None and len(mask.fiducials_mm) >= 4
+    parts.camera.open()
+    try:
+        image = parts.camera.grab().image
+    finally:
+        parts.camera.close()
+
+    def on_a_mark(detections):
+        centres = parts.mapping.pixel_to_table([d.center for d in detections])
+        return [
+            c for c in centres if min(math.dist(tuple(c), m) for m in mask.fiducials_mm) < 8.0
+        ]
+
+    raw = parts.detector.detect(image)
+    assert on_a_mark(raw)  # the classical detector takes the printed marks for parts
+    kept = detect_off_marks(parts.detector, image, mask)
+    assert not on_a_mark(kept)
+    assert len(kept) == 4  # every part on the table, and nothing else
