@@ -22,9 +22,7 @@ def test_the_fiducials_are_kept_out_of_detection(tmp_path):
 
     def on_a_mark(detections):
         centres = parts.mapping.pixel_to_table([d.center for d in detections])
-        return [
-            c for c in centres if min(math.dist(tuple(c), m) for m in mask.fiducials_mm) < 8.0
-        ]
+        return [c for c in centres if min(math.dist(tuple(c), m) for m in mask.fiducials_mm) < 8.0]
 
     raw = parts.detector.detect(image)
     assert on_a_mark(raw)  # the classical detector takes the printed marks for parts
