@@ -26,7 +26,13 @@ class DetectorConfig(StrictModel):
     kind: DetectorKind = "diffddet"
     model: Path | None = Field(None, description="DiffDDet checkpoint (unset: the shipped model)")
     steps: int = Field(1, ge=1, le=10)
-    score_threshold: float = Field(0.5, ge=0, le=1)
+    score_threshold: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="drop detections scoring lower (unset: the model's own operating point, "
+        "chosen on its validation split; 0.5 for a model that records none)",
+    )
     device: str = "cpu"
     min_map50: float | None = Field(
         None,

@@ -1,7 +1,10 @@
 """From labelled captures to the project's dataset format, and to and from other tools' formats.
 
 Only images marked complete ("every part labelled") go into a dataset: an image with an
-unlabelled part would teach the detector that the part is background. Images are hard-linked
+unlabelled part would teach the detector that the part is background. The complete images are
+split three ways: a test split training never sees (each image's place there fixed by a seeded
+hash of its name, so it stays a test image as more photos are added), then a validation split
+that chooses the checkpoint and its operating point, and the rest to train on. Images are hard-linked
 into the dataset folders where the file system allows (else copied), so a dataset is a plain
 folder ``sorter-dataset check`` and ``sorter-train`` accept.
 """
@@ -28,6 +31,10 @@ class BuildError(ValueError):
     """Labels that cannot make a dataset; the message says what to do."""
 
 
+#: the share of the complete images kept as the test split (scored, never trained or selected on)
+TEST_FRACTION = 0.2
+
+
 @dataclass(frozen=True)
 class BuiltData:
     train: Path
@@ -36,6 +43,8 @@ class BuiltData:
     val_images: int
     boxes: int
     parts: tuple[str, ...]
+    test: Path | None = None
+    test_images: int = 0
 
 
 def complete_frames(
@@ -104,6 +113,34 @@ def split(
     return train, val
 
 
+def _test_key(name: str, seed: int) -> float:
+    """A name's place in [0, 1): the same for the same name and seed, whatever else is there."""
+    digest = hashlib.sha256(f"{seed}:{name}".encode()).digest()
+    return int.from_bytes(digest[:8], "big") / 2**64
+
+
+def split_test(
+    items: Sequence[tuple[CapturedFrame, ImageLabels]],
+    fraction: float = TEST_FRACTION,
+    seed: int = 0,
+) -> tuple[list, list]:
+    """(test, rest): the images whose seeded name hash falls below ``fraction`` (at least one,
+    and at least two left for training and validation)."""
+    if len(items) < 3:
+        raise BuildError(
+            f"{len(items)} image(s) marked complete: at least 3 are needed (one to train on, one"
+            " to choose the checkpoint, one kept apart to test); label more and mark them"
+            " complete"
+        )
+    keys = [_test_key(frame.image, seed) for frame, _ in items]
+    order = sorted(range(len(items)), key=keys.__getitem__)
+    wanted = sum(k < fraction for k in keys)
+    chosen = set(order[: min(len(items) - 2, max(1, wanted))])
+    test = [it for i, it in enumerate(items) if i in chosen]
+    rest = [it for i, it in enumerate(items) if i not in chosen]
+    return test, rest
+
+
 def write_dataset(dataset: CocoDataset, out: Path) -> Path:
     """Link (or copy) the images into ``out`` and write its ``annotations.json``."""
     source = Path(dataset.root)  # type: ignore[arg-type]
@@ -126,24 +163,32 @@ def build_datasets(
     parts: Sequence[str],
     out: Path,
     val_fraction: float = 0.2,
+    test_fraction: float = TEST_FRACTION,
+    seed: int = 0,
 ) -> BuiltData:
-    """``out/train`` and ``out/val`` from the complete images."""
+    """``out/test`` (kept apart: training never sees it), ``out/val`` and ``out/train`` from
+    the complete images."""
     items = complete_frames(folder, store)
     if not parts:
         raise BuildError("the catalogue has no parts: add the parts to teach first")
-    train_items, val_items = split(items, val_fraction)
+    test_items, rest = split_test(items, test_fraction, seed)
+    train_items, val_items = split(rest, val_fraction)
     root = folder.project.captures
     train = to_dataset(train_items, parts, root)
     val = to_dataset(val_items, parts, root)
+    test = to_dataset(test_items, parts, root)
     write_dataset(train, out / "train")
     write_dataset(val, out / "val")
+    write_dataset(test, out / "test")
     return BuiltData(
         out / "train",
         out / "val",
         len(train.images),
         len(val.images),
-        len(train.annotations) + len(val.annotations),
+        len(train.annotations) + len(val.annotations) + len(test.annotations),
         tuple(parts),
+        out / "test",
+        len(test.images),
     )
 
 

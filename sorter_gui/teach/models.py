@@ -25,6 +25,24 @@ def read_run_record(folder: Path) -> dict[str, Any]:
         return {}
 
 
+def scoring_split(run: Path) -> Path:
+    """The dataset a teach run is scored on: its test split (never trained or selected on);
+    a run made before runs kept one has only its validation split."""
+    test = run / "data" / "test"
+    return test if (test / "annotations.json").is_file() else run / "data" / "val"
+
+
+def recorded_operating_point(path: Path) -> str | None:
+    """The operating point the checkpoint records, in words (None: it records none)."""
+    from sorter_gui.vision.diffddet.checkpoint import (  # deferred: imports torch
+        operating_point_of,
+        read_checkpoint,
+    )
+
+    point = operating_point_of(read_checkpoint(path), path)
+    return None if point is None else point.describe()
+
+
 def model_parts(path: Path) -> tuple[str, ...]:
     """The parts of the checkpoint at ``path``, in class order (``CheckpointError``, a
     ``ValueError``, for a file that is not a checkpoint)."""

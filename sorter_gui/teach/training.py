@@ -135,6 +135,7 @@ def prepare_run(
         "parts": list(built.parts),
         "train_images": built.train_images,
         "val_images": built.val_images,
+        "test_images": built.test_images,
         "boxes": built.boxes,
         "device": device,
         "settings": asdict(settings),

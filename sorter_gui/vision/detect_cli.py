@@ -3,6 +3,9 @@
     sorter-detect IMAGE|DIR --detector classic [--json OUT] [--draw OUT_DIR]
     sorter-detect IMAGE|DIR --model model.pt [--steps 4 --device cuda --score-threshold 0.5]
 
+A model's detections are kept from its own operating point (the score threshold its training
+chose on the validation split) unless ``--score-threshold`` overrides it.
+
 When DIR holds an ``annotations.json``, its images are used and each result's ``image_id``
 matches the dataset, so the JSON goes straight into ``sorter-eval``. Otherwise the image
 files of DIR are taken in name order and numbered from 1.
@@ -57,7 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--device", default="cpu", help="DiffDDet torch device")
     parser.add_argument(
-        "--score-threshold", type=probability, default=None, help="drop lower scores (0 to 1)"
+        "--score-threshold",
+        type=probability,
+        default=None,
+        help="drop lower scores (0 to 1; default: the model's operating point, 0.5 for a model "
+        "that records none; the classical detector: 0)",
     )
     parser.add_argument("--json", type=Path, default=None, help="write COCO results here")
     parser.add_argument("--draw", type=Path, default=None, help="write overlay images here")
@@ -78,10 +85,12 @@ def make_detector(args: argparse.Namespace) -> Detector:
             from sorter_gui.vision.diffddet import load_detector  # deferred: imports torch
         except ImportError as exc:
             raise InputError(f"the DiffDDet detector is not available: {exc}") from None
-        threshold = 0.5 if args.score_threshold is None else args.score_threshold
         try:
             return load_detector(
-                args.model, device=args.device, steps=args.steps, score_threshold=threshold
+                args.model,
+                device=args.device,
+                steps=args.steps,
+                score_threshold=args.score_threshold,
             )
         except (ValueError, OSError, RuntimeError) as exc:  # CheckpointError names the file
             message = str(exc)
@@ -116,6 +125,9 @@ def run(args: argparse.Namespace) -> int:
         cli_common.output_dir(args.draw, "--draw")
     inputs = list_inputs(args.input)
     detector = make_detector(args)
+    describe = getattr(detector, "threshold_source", None)
+    if callable(describe):
+        print(f"{detector.name}: score threshold {detector.score_threshold:.3f}, {describe()}")
     results = []
     elapsed = 0.0
     for image_id, file in inputs:

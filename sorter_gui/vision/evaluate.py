@@ -18,6 +18,10 @@ says how many parts that is, and the printed table says so when it is not all of
 
 ``per_class`` holds AP50 and AP50:95 for each category and each combined class (``None`` for a
 class with no ground truth in the dataset).
+
+(e) ``operating_point`` (given a score threshold, the model's own): recall and precision of the
+    detections scoring at least that, the share of images with every part found and the share
+    with no false detection (:mod:`sorter_gui.vision.operating_point`), on every labelled part.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from sorter_gui.vision.detection import (
     Detector,
     combined_label,
 )
+from sorter_gui.vision.operating_point import ScoredMatches, figures_at, scored_matches
 from sorter_gui.vision.results import check_results, detections_to_results
 
 MATCH_IOU = 0.5
@@ -65,6 +70,7 @@ class EvaluationReport:
     images: int
     ground_truth: int
     predictions: int
+    #: detections matched one-to-one to a labelled part, with a direction label or without
     matched: int
     direction_correct: int
     #: rows: true direction, columns: predicted direction, on matched detections
@@ -86,15 +92,23 @@ def evaluate(dataset: CocoDataset, predictions: Predictions) -> dict[str, Any]:
     return evaluate_report(dataset, predictions).metrics
 
 
-def evaluate_report(dataset: CocoDataset, predictions: Predictions) -> EvaluationReport:
+def _checked_results(dataset: CocoDataset, predictions: Predictions) -> list[dict[str, Any]]:
     if isinstance(predictions, Mapping):
         results = detections_to_results(predictions)
     else:
         results = list(predictions)
-    results = check_results(
+    return check_results(
         results, image_ids=[e.id for e in dataset.images], categories=len(dataset.categories)
     )
 
+
+def evaluate_report(
+    dataset: CocoDataset, predictions: Predictions, score_threshold: float | None = None
+) -> EvaluationReport:
+    """The figures; with ``score_threshold`` (the model's operating point) also recall,
+    precision and the shares of images with every part found and with no false detection for
+    the detections scoring at least that (``metrics["operating_point"]``)."""
+    results = _checked_results(dataset, predictions)
     matches = match_detections(dataset, results)
     cat_map50, cat_map, cat_ap = _coco_map(dataset, results, combined=False)
     directed = [r for i, r in enumerate(results) if i not in matches.unknown_direction]
@@ -117,12 +131,15 @@ def evaluate_report(dataset: CocoDataset, predictions: Predictions) -> Evaluatio
         "angle": angle_summary(matches.angle_errors),
         "per_class": per_class,
     }
+    if score_threshold is not None:
+        point = figures_at(matches_by_score(dataset, results, matches), score_threshold)
+        metrics["operating_point"] = point.to_dict()
     return EvaluationReport(
         metrics=metrics,
         images=len(dataset.images),
         ground_truth=len(dataset.annotations),
         predictions=len(results),
-        matched=matched,
+        matched=matches.all_matched,
         direction_correct=correct,
         direction_confusion=confusion,
         angle_errors=matches.angle_errors,
@@ -241,10 +258,20 @@ class Matches:
     angle_errors: np.ndarray  # degrees, where both sides have an angle
     #: indices (into the results) of detections matched to a part of unknown direction
     unknown_direction: frozenset[int] = frozenset()
+    #: per result: whether it matched a labelled part (with a direction or without)
+    hit: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: per annotation (dataset order): the score of the detection matched to it (-inf: none)
+    found_at: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def matched(self) -> int:
+        """Matched parts whose direction is labelled (what direction accuracy counts)."""
         return int(self.confusion.sum())
+
+    @property
+    def all_matched(self) -> int:
+        """Every matched part, with a labelled direction or without."""
+        return int(np.count_nonzero(self.hit))
 
     @property
     def correct(self) -> int:
@@ -258,35 +285,65 @@ def match_detections(
     confusion = np.zeros((NUM_DIRECTIONS, NUM_DIRECTIONS), dtype=int)
     angle_errors: list[float] = []
     unknown: set[int] = set()
-    gt_by_key: dict[tuple[int, int], list[tuple[list[float], int | None, float | None]]] = {}
-    for a in dataset.annotations:
-        gt_by_key.setdefault((a.image_id, a.category_id), []).append(
-            (list(a.bbox), a.direction, a.angle)
-        )
+    hit = np.zeros(len(results), dtype=bool)
+    found_at = np.full(len(dataset.annotations), -np.inf)
+    gt_by_key: dict[tuple[int, int], list[int]] = {}
+    for g, a in enumerate(dataset.annotations):
+        gt_by_key.setdefault((a.image_id, a.category_id), []).append(g)
     dt_by_key: dict[tuple[int, int], list[tuple[int, Mapping[str, Any]]]] = {}
     for index, r in enumerate(results):
         dt_by_key.setdefault((int(r["image_id"]), int(r["category_id"])), []).append((index, r))
     for key, dts in dt_by_key.items():
-        gts = gt_by_key.get(key)
+        gts = [dataset.annotations[g] for g in gt_by_key.get(key, ())]
         if not gts:
             continue
         dts = sorted(dts, key=lambda item: -float(item[1]["score"]))
-        iou = box_iou(np.array([d["bbox"] for _, d in dts]), np.array([g[0] for g in gts]))
+        iou = box_iou(np.array([d["bbox"] for _, d in dts]), np.array([g.bbox for g in gts]))
         taken = np.zeros(len(gts), dtype=bool)
         for i, (index, det) in enumerate(dts):
             row = np.where(taken, -1.0, iou[i])
             j = int(np.argmax(row))
             if row[j] >= iou_threshold:
                 taken[j] = True
-                true_direction = gts[j][1]
+                hit[index] = True
+                found_at[gt_by_key[key][j]] = float(det["score"])
+                true_direction = gts[j].direction
                 if true_direction is None:
                     unknown.add(index)
                     continue
                 confusion[true_direction, int(det["direction"])] += 1
-                true_angle, found_angle = gts[j][2], det.get("angle")
+                true_angle, found_angle = gts[j].angle, det.get("angle")
                 if true_angle is not None and found_angle is not None:
                     angle_errors.append(axial_difference(float(found_angle), true_angle))
-    return Matches(confusion, np.asarray(angle_errors, dtype=np.float64), frozenset(unknown))
+    return Matches(
+        confusion,
+        np.asarray(angle_errors, dtype=np.float64),
+        frozenset(unknown),
+        hit,
+        found_at,
+    )
+
+
+def matches_by_score(
+    dataset: CocoDataset, results: Sequence[Mapping[str, Any]], matches: Matches
+) -> ScoredMatches:
+    """``matches`` in the form the operating-point figures read (scores, hits, per image)."""
+    return scored_matches(
+        [e.id for e in dataset.images],
+        np.array([float(r["score"]) for r in results], dtype=np.float64),
+        matches.hit,
+        [int(r["image_id"]) for r in results],
+        [a.image_id for a in dataset.annotations],
+        matches.found_at,
+    )
+
+
+def scored_results(
+    dataset: CocoDataset, predictions: Predictions
+) -> tuple[list[dict[str, Any]], ScoredMatches]:
+    """The checked COCO results of ``predictions`` and their matches by score."""
+    results = _checked_results(dataset, predictions)
+    return results, matches_by_score(dataset, results, match_detections(dataset, results))
 
 
 # ------------------------------------------------------------------ running a detector
@@ -336,6 +393,15 @@ def format_report(report: EvaluationReport) -> str:
         f"{_pct(m['category_direction']['map50_95']):>12}",
         f"{'(c) direction accuracy, matched':<34}{_pct(m['direction_accuracy']):>9}",
     ]
+    point = m.get("operating_point")
+    if point is not None:
+        lines.append(
+            f"at the score threshold {point['threshold']:.3f}: recall {_pct(point['recall'])} %"
+            f" ({point['found']} of {point['ground_truth']}), precision"
+            f" {_pct(point['precision'])} % ({point['detections']} detections); images with"
+            f" every part found {_pct(point['images_all_found'])} %, with no false detection"
+            f" {_pct(point['images_no_false'])} %"
+        )
     angle = m.get("angle")
     if angle is not None:
         lines.append(
@@ -367,4 +433,6 @@ __all__ = [
     "evaluate_report",
     "format_report",
     "match_detections",
+    "matches_by_score",
+    "scored_results",
 ]

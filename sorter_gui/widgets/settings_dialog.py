@@ -74,7 +74,7 @@ PAGES: dict[str, tuple[tuple[str, str, str], ...]] = {
     "Detector": (
         ("detector", "kind", "Detector"),
         ("detector", "model", "DiffDDet model file (empty: the shipped model)"),
-        ("detector", "score_threshold", "Score threshold"),
+        ("detector", "score_threshold", "Score threshold (empty: the model's own)"),
         ("detector", "steps", "Sampling steps"),
         ("detector", "min_map50", "Minimum recorded mAP50 (empty: any)"),
     ),

@@ -1,7 +1,8 @@
 """DiffDDet: diffusion-based directional detection (the paper's section III).
 
-``load_detector(path, device="cpu", steps=1, score_threshold=0.5)`` is the product's entry
-point (``detector.catalogue``: the model's parts); ``read_catalogue(path)`` reads what a
+``load_detector(path, device="cpu", steps=1, score_threshold=None)`` is the product's entry
+point (``score_threshold`` None: the model's own operating point; ``detector.catalogue``: the
+model's parts); ``read_catalogue(path)`` reads what a
 checkpoint detects without building it; ``CheckpointError`` is raised for a corrupt, foreign or
 mismatched checkpoint file.
 """

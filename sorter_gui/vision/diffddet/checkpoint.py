@@ -2,9 +2,13 @@
 
 A checkpoint is a dict ``{"format": FORMAT, "version": 2, "model_config": {...}, "catalogue":
 {"parts": [names in class order], "directions": 4, "input_size": [w, h]}, "model": state_dict,
-"meta": {...}}``, plus ``optimizer``/``iteration`` state in a training run's ``last.pt`` and an
-optional angle ``refiner``. Version 1 (written before checkpoints carried their catalogue) is
-still read: its parts are the paper's three.
+"meta": {...}}``, plus ``optimizer``/``iteration`` state in a training run's ``last.pt``, an
+optional angle ``refiner`` and an optional ``operating_point`` (the score threshold chosen on the
+validation split, :class:`sorter_gui.vision.operating_point.OperatingPoint`; a checkpoint without
+one runs at :data:`~sorter_gui.vision.operating_point.DEFAULT_THRESHOLD`).
+
+Version 1 (written before checkpoints carried their catalogue) is still read: its parts are the
+paper's three.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from sorter_gui.vision.angle_refiner import FORMAT as REFINER_FORMAT
 from sorter_gui.vision.angle_refiner import AngleRefiner, RefinerConfig
 from sorter_gui.vision.diffddet.config import ModelConfig
 from sorter_gui.vision.diffddet.model import DiffDDet
+from sorter_gui.vision.operating_point import OperatingPoint, OperatingPointError
 
 FORMAT = "sorter_gui.diffddet"
 VERSION = 2
@@ -162,6 +167,17 @@ def recorded_val(payload: dict[str, Any], path: str | Path) -> dict[str, float]:
     return checked
 
 
+def operating_point_of(payload: dict[str, Any], path: str | Path) -> OperatingPoint | None:
+    """The operating point a checkpoint records (None when it records none: an older file)."""
+    raw = payload.get("operating_point")
+    if raw is None:
+        return None
+    try:
+        return OperatingPoint.from_dict(raw, str(path))
+    except OperatingPointError as exc:
+        raise PoisonedCheckpointError(str(exc)) from None
+
+
 def model_config_of(payload: dict[str, Any], path: str | Path) -> ModelConfig:
     """The network a checkpoint describes, its parts filled in (the paper's for version 1)."""
     raw = dict(payload["model_config"])
@@ -279,6 +295,7 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[Di
     """Rebuild the network a checkpoint describes and load its weights (eval mode)."""
     payload = read_checkpoint(path)
     recorded_val(payload, path)
+    operating_point_of(payload, path)
     cfg = model_config_of(payload, path)
     check_finite(payload["model"], path)
     model = DiffDDet(cfg)

@@ -126,6 +126,20 @@ class TrainConfig(StrictModel):
     augment: bool = True
     amp: bool = Field(True, description="mixed precision, used only on CUDA")
     max_hours: float | None = Field(None, gt=0, description="stop (resumably) after this long")
+    target_precision: float | None = Field(
+        0.98,
+        ge=0,
+        le=1,
+        description="the operating point: the score threshold of the highest validation recall "
+        "at this precision (none reaching it, or unset: the best F1)",
+    )
+    holdout_fraction: float = Field(
+        0.2,
+        gt=0,
+        lt=1,
+        description="without a validation set, this seeded share of the training images is "
+        "held out to choose the checkpoint and the operating point",
+    )
     minutes: float | None = Field(
         None,
         gt=0,

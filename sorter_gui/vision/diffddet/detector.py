@@ -17,11 +17,17 @@ from sorter_gui.vision.detection import (
     Detector,
     direction_of_angle,
 )
-from sorter_gui.vision.diffddet.checkpoint import CheckpointError, load_model, load_refiner
+from sorter_gui.vision.diffddet.checkpoint import (
+    CheckpointError,
+    load_model,
+    load_refiner,
+    operating_point_of,
+)
 from sorter_gui.vision.diffddet.head import StageOutput
 from sorter_gui.vision.diffddet.model import PIXEL_MEAN_BGR, DiffDDet, Prediction
 from sorter_gui.vision.diffddet.runtime import OrtNetwork, TorchNetwork, choose_network
 from sorter_gui.vision.letterbox import Letterbox, letterbox_for
+from sorter_gui.vision.operating_point import DEFAULT_THRESHOLD, OperatingPoint
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +58,8 @@ class DiffDDetDetector(Detector):
     ``catalogue``) are the model's parts, which ``Detection.category`` indexes. ``network``
     runs the backbone, head and refiner (``runtime.TorchNetwork``, the default, or
     ``runtime.OrtNetwork`` on the exported graphs); ``runtime`` names it. ``last_timings``
-    holds the last call's seconds per stage (:data:`STAGES`).
+    holds the last call's seconds per stage (:data:`STAGES`). ``operating_point``: the one the
+    model records (None: none); ``score_threshold`` is the threshold in use.
     """
 
     name = "diffddet"
@@ -67,6 +74,7 @@ class DiffDDetDetector(Detector):
         refiner: AngleRefiner | None = None,
         direction_from: str = "angle",
         network: TorchNetwork | OrtNetwork | None = None,
+        operating_point: OperatingPoint | None = None,
     ) -> None:
         if steps < 1:
             raise ValueError(f"steps must be >= 1, got {steps}")
@@ -77,6 +85,7 @@ class DiffDDetDetector(Detector):
         self.part_names = model.cfg.catalogue
         self.steps = steps
         self.score_threshold = score_threshold
+        self.operating_point = operating_point
         self.seed = seed
         self.refiner = None if refiner is None else refiner.to(self.device).eval()
         if direction_from not in ("angle", "head"):
@@ -89,6 +98,19 @@ class DiffDDetDetector(Detector):
     def runtime(self) -> str:
         """Where the network runs: ``"torch"`` (eager) or ``"onnxruntime"``."""
         return self.network.runtime
+
+    def threshold_source(self) -> str:
+        """Where the threshold in use comes from, in words."""
+        point = self.operating_point
+        if point is not None and self.score_threshold == point.threshold:
+            return f"the model's operating point: {point.describe()}"
+        if point is not None:
+            return (
+                f"set in the configuration (the model's operating point is {point.threshold:.3f})"
+            )
+        if self.score_threshold == DEFAULT_THRESHOLD:
+            return "the default (the model records no operating point)"
+        return "set in the configuration (the model records no operating point)"
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         return self.detect_batch([image])[0]
@@ -208,7 +230,7 @@ def load_detector(
     path: str | Path,
     device: str = "cpu",
     steps: int = 1,
-    score_threshold: float = 0.5,
+    score_threshold: float | None = None,
     direction_from: str = "angle",
     runtime: str = "auto",
 ) -> DiffDDetDetector:
@@ -216,7 +238,8 @@ def load_detector(
     ``direction_from``: see :func:`settle_directions`. ``runtime``: "auto" runs the exported
     graphs beside the checkpoint on ONNX Runtime when both are there (else eager PyTorch),
     "torch" always eager, "onnxruntime" the export or a ValueError
-    (:func:`runtime.choose_network`).
+    (:func:`runtime.choose_network`). ``score_threshold`` None: the model's operating point
+    (:data:`DEFAULT_THRESHOLD` for a model that records none); a number overrides it.
 
     ``detector.part_names`` / ``detector.catalogue`` are the parts the checkpoint records (the
     paper's three for a version-1 file); compare them with the cell's using
@@ -230,15 +253,10 @@ def load_detector(
     model, payload = load_model(path, torch_device)
     refiner = load_refiner(payload, path, torch_device)
     network = choose_network(path, model, refiner, runtime)
-    log.info(
-        "loaded DiffDDet %s (%s; parts %s)%s on %s",
-        path,
-        payload.get("meta", {}).get("description", ""),
-        ", ".join(model.cfg.catalogue),
-        " with its angle refiner" if refiner is not None else "",
-        network.runtime,
-    )
-    return DiffDDetDetector(
+    point = operating_point_of(payload, path)
+    if score_threshold is None:
+        score_threshold = DEFAULT_THRESHOLD if point is None else point.threshold
+    detector = DiffDDetDetector(
         model,
         torch_device,
         steps,
@@ -246,7 +264,19 @@ def load_detector(
         refiner=refiner,
         direction_from=direction_from,
         network=network,
+        operating_point=point,
     )
+    log.info(
+        "loaded DiffDDet %s (%s; parts %s)%s on %s; score threshold %.3f, %s",
+        path,
+        payload.get("meta", {}).get("description", ""),
+        ", ".join(model.cfg.catalogue),
+        " with its angle refiner" if refiner is not None else "",
+        network.runtime,
+        score_threshold,
+        detector.threshold_source(),
+    )
+    return detector
 
 
 __all__ = ["CheckpointError", "DiffDDetDetector", "load_detector"]

@@ -8,6 +8,13 @@ paper's Fig. 5 curves) and ``config.toml``.
 The run's parts come from its training data (or the config's ``[model] parts``); every dataset is
 renumbered onto them by name. ``init`` starts from a checkpoint's weights, the class tower
 refitted to the run's parts by name (:mod:`sorter_gui.vision.diffddet.finetune`).
+
+Selection is held out by construction: ``sorter-train`` given no validation set holds out a
+seeded ``[train] holdout_fraction`` of each training set (logged, and named in the summary), and
+validation images that are also training images are warned about. ``best.pt`` carries the
+operating point (:mod:`sorter_gui.vision.operating_point`) chosen on the same validation
+detections that made it the best: the score threshold of the highest recall at ``[train]
+target_precision``.
 """
 
 from __future__ import annotations
@@ -48,7 +55,9 @@ from sorter_gui.vision.diffddet.finetune import (
     resize_class_tower,
 )
 from sorter_gui.vision.diffddet.model import DiffDDet
-from sorter_gui.vision.diffddet.validate import validate_model
+from sorter_gui.vision.diffddet.selection import describe_split, shared_images
+from sorter_gui.vision.diffddet.validate import validate_scored
+from sorter_gui.vision.operating_point import OperatingPoint, ScoredMatches, choose_operating_point
 
 log = logging.getLogger(__name__)
 
@@ -131,14 +140,27 @@ def train(
     device: str = "cpu",
     on_progress: Callable[[Progress], None] | None = None,
     init: str | Path | None = None,
+    selected_on: str | None = None,
 ) -> dict[str, Any]:
     """Train; returns a summary (iterations done, best validation score, timings).
 
     Several training datasets are read as one; with several validation sets the score is
     the mean of theirs. ``init`` starts a new run from a checkpoint's weights (the tensors
-    whose name and shape fit, the class tower by part name; see :func:`init_from`)."""
+    whose name and shape fit, the class tower by part name; see :func:`init_from`).
+    ``selected_on`` names the validation data in the records (default: its folders). Without
+    validation sets nothing is selected: ``best.pt`` is the last weights, with no operating
+    point (``sorter-train`` holds a part of the training data out instead)."""
     train_sets = [data] if isinstance(data, CocoDataset) else list(data)
     val_sets = [] if val is None else [val] if isinstance(val, CocoDataset) else list(val)
+    overlap = shared_images(train_sets, val_sets)
+    if overlap:
+        log.warning(
+            "%d validation image(s) are also training images: the checkpoint and the operating "
+            "point are chosen on images the run trains on",
+            overlap,
+        )
+    if selected_on is None:
+        selected_on = describe_split("validation", val_sets) if val_sets else None
     parts = training_catalogue(train_sets, val_sets, cfg.model.parts)
     cfg = cfg.model_copy(update={"model": cfg.model.model_copy(update={"parts": parts})})
     train_sets = [on_parts(d, parts) for d in train_sets]
@@ -219,6 +241,7 @@ def train(
     validation_s = 0.0  # how long the last validation took: kept in reserve before the budget
     validated_at = -1
     stopped: str | None = None
+    operating_point: OperatingPoint | None = None
 
     def elapsed() -> float:
         return elapsed_before + time.time() - t_start
@@ -247,15 +270,26 @@ def train(
         write_loss_plot(loss_log, out / "loss_plot.png")
 
     def validation(iteration: int) -> None:
-        nonlocal best, validation_s, validated_at
+        nonlocal best, validation_s, validated_at, operating_point
         validated_at = iteration
         if is_main:
             started = time.time()
             model.eval()
-            scored = [validate_model(model, v, tcfg.val_images, device) for v in val_sets]
+            checked = [validate_scored(model, v, tcfg.val_images, device) for v in val_sets]
             model.train()
+            scored = [m for m, _ in checked]
             score = float(np.mean([validation_score(m) for m in scored]))
-            record = {"iteration": iteration, "score": score, **_flat(scored[0])}
+            point = choose_operating_point(
+                ScoredMatches.join([s for _, s in checked]), str(selected_on), tcfg.target_precision
+            )
+            record = {
+                "iteration": iteration,
+                "score": score,
+                **_flat(scored[0]),
+                "threshold": point.threshold,
+                "precision": point.precision,
+                "recall": point.recall,
+            }
             if len(scored) > 1:
                 record["sets"] = [_flat(m) for m in scored]
             with (out / "val.jsonl").open("a", encoding="utf-8") as fh:
@@ -263,11 +297,18 @@ def train(
             log.info("iteration %d validation %s", iteration, record)
             if score > best:
                 best = score
+                operating_point = point
                 save_checkpoint(
                     out / "best.pt",
                     model,
-                    {"iterations": iteration, "val": record, "description": f"best of {out.name}"},
+                    {
+                        "iterations": iteration,
+                        "val": record,
+                        "selected_on": selected_on,
+                        "description": f"best of {out.name}",
+                    },
                     **carried,
+                    operating_point=point.to_dict(),
                 )
             validation_s = time.time() - started
         if world > 1:
@@ -341,6 +382,9 @@ def train(
         "stopped": stopped,
         "world_size": world,
         "parts": list(parts),
+        "selected_on": selected_on,
+        "selection_overlaps_training": overlap,
+        "operating_point": None if operating_point is None else operating_point.to_dict(),
     }
 
 

@@ -32,12 +32,14 @@ from sorter_gui.vision.diffddet.checkpoint import CheckpointError, read_checkpoi
 from sorter_gui.vision.diffddet.config import RunConfig, TrainConfig, load_run_config
 from sorter_gui.vision.diffddet.data import training_catalogue
 from sorter_gui.vision.diffddet.finetune import finetune_model_config
+from sorter_gui.vision.diffddet.selection import SelectionError, describe_split, hold_out
 from sorter_gui.vision.diffddet.train import (
     Progress,
     setup_distributed,
     train,
     write_summary,
 )
+from sorter_gui.vision.operating_point import OperatingPoint
 
 log = logging.getLogger(__name__)
 PROG = "sorter-train"
@@ -75,7 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--val",
         type=Path,
         action="append",
-        help="validation dataset folder (COCO); repeat to score on the mean of several",
+        help="validation dataset folder (COCO): chooses best.pt and its operating point (score "
+        "threshold); repeat to score on the mean of several; without it a seeded part of --data "
+        "is held out for that",
     )
     p.add_argument(
         "--out",
@@ -146,6 +150,31 @@ def with_train(cfg: RunConfig, **changes: object) -> RunConfig:
     return cfg.model_copy(update={"train": train})
 
 
+def hold_out_for_selection(
+    data: list[CocoDataset], train_cfg: TrainConfig
+) -> tuple[list[CocoDataset], list[CocoDataset], dict[str, object], str]:
+    """No --val: a seeded share of each training set held out to choose the checkpoint and
+    the operating point (never trained on); said in the log and the summary."""
+    pairs = [hold_out(d, train_cfg.holdout_fraction, train_cfg.seed) for d in data]
+    kept, held = [p[0] for p in pairs], [p[1] for p in pairs]
+    count = sum(len(v.images) for v in held)
+    log.info(
+        "no --val: holding out %d of the %d training images (seed %d, %g %%) to choose the "
+        "checkpoint and the operating point; they are not trained on",
+        count,
+        sum(len(d.images) for d in data),
+        train_cfg.seed,
+        100 * train_cfg.holdout_fraction,
+    )
+    record = {
+        "fraction": train_cfg.holdout_fraction,
+        "seed": train_cfg.seed,
+        "images": count,
+        "files": [e.file_name for v in held for e in v.images],
+    }
+    return kept, held, record, describe_split(f"held out of --data (seed {train_cfg.seed})", held)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["export"]:
@@ -170,6 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         data = [CocoDataset.load(d) for d in args.data]
         val = [CocoDataset.load(v) for v in args.val or []]
         training_catalogue(data, val, cfg.model.parts)  # refused before anything starts
+        held_out, selected_on = None, None
+        if not val:
+            data, val, held_out, selected_on = hold_out_for_selection(data, cfg.train)
         distributed = setup_distributed(device)
         rank = dist.get_rank() if distributed else 0
         bar = None
@@ -220,6 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 device=device,
                 on_progress=on_progress,
                 init=args.init,
+                selected_on=selected_on,
             )
         except BaseException:
             if bar is not None:
@@ -231,6 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             bar.refresh()
             bar.close()
         if rank == 0:
+            summary["held_out"] = held_out
             write_summary(args.out / "summary.json", summary)
             if summary["stopped"] == "budget":
                 how = f"stopped at the {cfg.train.minutes:g}-minute budget"
@@ -241,12 +275,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{summary['elapsed_s'] / 60:.1f} min; parts {', '.join(summary['parts'])}; "
                 f"checkpoints in {args.out}"
             )
+            point = summary.get("operating_point")
+            if point is not None:
+                print(f"operating point of best.pt: {OperatingPoint(**point).describe()}")
         if distributed:
             dist.destroy_process_group()
         return 0
     except cli_common.UsageError as exc:
         return cli_common.fail(PROG, exc)
-    except (ConfigError, DatasetError, CheckpointError, CatalogueError, ValueError) as exc:
+    except (
+        ConfigError,
+        DatasetError,
+        CheckpointError,
+        CatalogueError,
+        SelectionError,
+        ValueError,
+    ) as exc:
         print(f"sorter-train: {exc}".splitlines()[0], file=sys.stderr)
         return 2
 

@@ -1,4 +1,5 @@
-"""Validation during training: detections on a dataset, scored with ``vision.evaluate``."""
+"""Validation during training: detections on a dataset, scored with ``vision.evaluate``, and
+their matches by score (what the operating point is chosen from)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.detection import Detection
 from sorter_gui.vision.diffddet.detector import DiffDDetDetector
 from sorter_gui.vision.diffddet.model import DiffDDet
-from sorter_gui.vision.evaluate import evaluate
+from sorter_gui.vision.evaluate import evaluate_report, scored_results
+from sorter_gui.vision.operating_point import ScoredMatches
 
 EVAL_SCORE_THRESHOLD = 0.05  # low, so mAP sees the whole precision-recall curve
 
@@ -34,13 +36,21 @@ def subset(dataset: CocoDataset, max_images: int) -> CocoDataset:
 
 
 @torch.no_grad()
-def validate_model(
+def validate_scored(
     model: DiffDDet, dataset: CocoDataset, max_images: int, device: str = "cpu", steps: int = 1
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], ScoredMatches]:
+    """The metrics on (the first ``max_images`` of) ``dataset`` and the matches by score."""
     part = subset(dataset, max_images)
     detector = DiffDDetDetector(model, device, steps, EVAL_SCORE_THRESHOLD)
     was_training = model.training
     try:
-        return evaluate(part, predict_dataset(detector, part))
+        results, matches = scored_results(part, predict_dataset(detector, part))
+        return evaluate_report(part, results).metrics, matches
     finally:
         model.train(was_training)
+
+
+def validate_model(
+    model: DiffDDet, dataset: CocoDataset, max_images: int, device: str = "cpu", steps: int = 1
+) -> dict[str, Any]:
+    return validate_scored(model, dataset, max_images, device, steps)[0]

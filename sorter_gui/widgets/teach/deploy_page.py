@@ -29,7 +29,7 @@ from sorter_gui.teach.deploy import (
     deploy,
     rollback,
 )
-from sorter_gui.teach.models import model_parts, recorded_validation
+from sorter_gui.teach.models import model_parts, recorded_operating_point, recorded_validation
 from sorter_gui.teach.project import TeachProject
 from sorter_gui.widgets.teach.catalogue_model import CatalogueModel
 
@@ -113,6 +113,7 @@ class DeployPage(QWidget):
         try:
             parts = model_parts(best)
             score = recorded_validation(best)
+            point = recorded_operating_point(best)
         except ValueError as exc:
             self.info.setText(str(exc).splitlines()[0])
             self.deploy_button.setEnabled(False)
@@ -122,6 +123,10 @@ class DeployPage(QWidget):
         lines = [f"{best}", f"parts: {bins}"]
         lines.append(
             "recorded validation mAP50: " + ("none" if score is None else f"{100 * score:.1f} %")
+        )
+        lines.append(
+            "operating point: "
+            + ("none recorded (runs at 0.5)" if point is None else point)
         )
         result = self.evaluations.get(str(best.parent))
         if result is not None and result.new.map50 is not None:

@@ -22,6 +22,7 @@ from PySide6.QtWidgets import (
 from sorter_gui.cell.services import CellServices
 from sorter_gui.cell.teach_evaluation import EvaluationJob, EvaluationService
 from sorter_gui.teach.compare import Comparison, PartScore
+from sorter_gui.teach.models import scoring_split
 from sorter_gui.teach.project import TeachProject
 from sorter_gui.widgets.teach.gallery import ErrorGallery
 
@@ -57,7 +58,7 @@ class EvaluatePage(QWidget):
         self.services, self.project, self.service = services, project, service
         self.result: Comparison | None = None
         self.run_box = QComboBox()
-        self.evaluate_button = QPushButton("Evaluate on the held-out images")
+        self.evaluate_button = QPushButton("Evaluate on the test images")
         self.progress = QProgressBar()
         self.status = QLabel()
         self.table = QTableWidget(0, len(COLUMNS))
@@ -118,7 +119,7 @@ class EvaluatePage(QWidget):
             self.status.setText("no trained run yet: train one first")
             return False
         job = EvaluationJob(
-            run / "best.pt", run / "data" / "val", self.services.parts.config.detector
+            run / "best.pt", scoring_split(run), self.services.parts.config.detector
         )
         if not self.service.start(job):
             return False
@@ -143,7 +144,7 @@ class EvaluatePage(QWidget):
         self.result = result
         new, cur = result.new, result.current
         self.status.setText(
-            f"{result.images} held-out images, {result.ground_truth} labelled parts: mAP50 new"
+            f"{result.images} test images, {result.ground_truth} labelled parts: mAP50 new"
             f" {_pct(new.map50)}, current {_pct(cur.map50)}; per image new"
             f" {1000 * (new.seconds_per_image or 0):.0f} ms, current"
             f" {1000 * (cur.seconds_per_image or 0):.0f} ms"

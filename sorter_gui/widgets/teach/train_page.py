@@ -194,8 +194,8 @@ class TrainPage(QWidget):
         self.progress.setValue(0)
         self.progress.setFormat("%v / %m iterations")
         self.status.setText(
-            f"training on {built.train_images} images, {built.val_images} held out"
-            f" ({built.boxes} boxes), on the {'GPU' if plan.device.startswith('cuda') else 'CPU'};"
+            f"training on {built.train_images} images, {built.val_images} to choose the model,"
+            f" {built.test_images} kept apart to test it ({built.boxes} boxes), on the {'GPU' if plan.device.startswith('cuda') else 'CPU'};"
             f" run folder {run}"
         )
         self.process.start(plan)
