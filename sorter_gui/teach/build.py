@@ -4,9 +4,10 @@ Only images marked complete ("every part labelled") go into a dataset: an image 
 unlabelled part would teach the detector that the part is background. The complete images are
 split three ways: a test split training never sees (each image's place there fixed by a seeded
 hash of its name, so it stays a test image as more photos are added), then a validation split
-that chooses the checkpoint and its operating point, and the rest to train on. Images are hard-linked
-into the dataset folders where the file system allows (else copied), so a dataset is a plain
-folder ``sorter-dataset check`` and ``sorter-train`` accept.
+that chooses the checkpoint and its operating point, and the rest to train on.
+
+Images are hard-linked into the dataset folders where the file system allows (else copied), so a
+dataset is a plain folder ``sorter-dataset check`` and ``sorter-train`` accept.
 """
 
 from __future__ import annotations

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 from teach_data import PARTS, project_with_frames
 
 from sorter_gui.teach.build import (
     BuildError,
     build_datasets,
+    complete_frames,
     export_project,
     import_into_project,
     split,
+    split_test,
 )
 from sorter_gui.teach.captures import CaptureFolder
 from sorter_gui.teach.labels import LabelStore
@@ -18,19 +22,42 @@ from sorter_gui.teach.project import TeachProject
 from sorter_gui.vision.dataset import CocoDataset
 
 
-def test_complete_images_become_train_and_val(tmp_path):
+def test_complete_images_become_train_val_and_test(tmp_path):
     project, folder, store = project_with_frames(tmp_path / "p", n=6, complete=5)
     built = build_datasets(folder, store, list(PARTS), tmp_path / "run")
-    assert (built.train_images, built.val_images, built.boxes) == (4, 1, 10)
+    assert built.train_images + built.val_images + built.test_images == 5 and built.boxes == 10
+    assert built.test_images >= 1 and built.val_images >= 1 and built.train_images >= 1
     train, val = CocoDataset.load(built.train), CocoDataset.load(built.val)
-    assert train.categories == PARTS == val.categories
-    names = {e.file_name for e in train.images} | {e.file_name for e in val.images}
+    test = CocoDataset.load(built.test)
+    assert train.categories == PARTS == val.categories == test.categories
+    splits = [{e.file_name for e in d.images} for d in (train, val, test)]
+    names = set().union(*splits)
     assert len(names) == 5 and not names & {f.image for f in folder.frames()[5:]}
+    # the three splits share no photo: training never sees the test photos
+    assert sum(len(x) for x in splits) == 5
     a = train.annotations[0]
     assert a.rbox is not None and a.angle == pytest.approx(30.0) and a.direction == 1
     # the images are the captures themselves (hard links where possible), not re-encoded
     src = project.captures / train.images[0].file_name
     assert (built.train / train.images[0].file_name).read_bytes() == src.read_bytes()
+
+
+def test_the_test_split_keeps_its_photos_as_more_are_labelled(tmp_path):
+    _, folder, store = project_with_frames(tmp_path / "p", n=30, complete=12)
+    items = complete_frames(folder, store)
+    first, _ = split_test(items, 0.2, seed=0)
+    for frame in folder.frames()[12:]:
+        labels = store.load(frame.image, frame.width, frame.height)
+        store.save(replace(labels, complete=True))
+    later, rest = split_test(complete_frames(folder, store), 0.2, seed=0)
+    names = {f.image for f, _ in later}
+    assert {f.image for f, _ in first} <= names and not names & {f.image for f, _ in rest}
+    assert 1 <= len(later) < 30 and len(later) + len(rest) == 30
+    # another seed draws another test split
+    other, _ = split_test(complete_frames(folder, store), 0.2, seed=1)
+    assert {f.image for f, _ in other} != names
+    with pytest.raises(BuildError, match="at least 3"):
+        split_test(items[:2])
 
 
 def test_split_and_refusals(tmp_path):
@@ -67,7 +94,7 @@ def test_export_then_import_gives_the_same_boxes(tmp_path, fmt):
 
 
 def test_import_of_axis_aligned_labels_has_no_direction(tmp_path):
-    _, folder, store = project_with_frames(tmp_path / "p", n=2)
+    _, folder, store = project_with_frames(tmp_path / "p", n=3)
     export_project(folder, store, list(PARTS), "yolo", tmp_path / "out")
     other = TeachProject(tmp_path / "q")
     import_into_project(tmp_path / "out", "yolo", CaptureFolder(other), LabelStore(other.captures))

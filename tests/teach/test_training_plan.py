@@ -37,11 +37,14 @@ def test_prepare_run_writes_the_config_and_the_record(tmp_path):
     assert config["train"]["iterations"] == 7 and config["train"]["lr"] == 2e-5
     assert "model" not in config  # sorter-train --init takes the network from the model
     record = read_run_record(run)
-    assert record["parts"] == list(PARTS) and record["train_images"] == 2
+    # of 3 photos: one to train on, one to choose the model, one kept apart to test it
+    assert record["parts"] == list(PARTS) and record["train_images"] == 1
+    assert record["val_images"] == 1 and record["test_images"] == 1
+    assert "--val" in args and str(built.test) not in args  # training never sees the test split
 
 
 def test_without_minutes_the_network_goes_into_the_config(tmp_path, monkeypatch):
-    _, folder, store = project_with_frames(tmp_path / "p", n=2)
+    _, folder, store = project_with_frames(tmp_path / "p", n=3)
     built = build_datasets(folder, store, list(PARTS), tmp_path / "run" / "data")
     monkeypatch.setattr(training, "HAS_MINUTES", False)
     args = training.train_arguments(

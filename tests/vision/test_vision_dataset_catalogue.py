@@ -146,7 +146,9 @@ def test_evaluation_counts_direction_only_where_labelled(tmp_path: Path) -> None
     assert m["category"]["map50"] == pytest.approx(1.0)
     # the detections of parts without a labelled direction are neither right nor wrong
     assert m["category_direction"]["map50"] == pytest.approx(1.0)
-    assert m["direction_accuracy"] == 1.0 and report.matched == 8
+    # every part is matched, with a direction label or without (14); direction counts 8
+    assert m["direction_accuracy"] == 1.0 and report.matched == 14
+    assert int(report.direction_confusion.sum()) == 8
     assert report.direction_labelled == 8 and report.ground_truth == 14
     assert set(m["per_class"]) >= {"coil", "coil0", "resistor3"}
     text = format_report(report)
@@ -167,6 +169,9 @@ def test_evaluation_without_any_direction(tmp_path: Path) -> None:
     ]
     report = evaluate_report(dataset, results_for(dataset))
     assert report.metrics["category"]["map50"] == pytest.approx(1.0)
+    # parts without a direction label are matched and counted all the same
+    assert report.matched == report.ground_truth == 2
+    assert "matched (IoU>=0.5, same category) 2" in format_report(report)
     assert report.metrics["direction_accuracy"] is None
     assert report.metrics["category_direction"]["map50"] is None
     assert "direction labelled on 0 of 2 parts" in format_report(report)

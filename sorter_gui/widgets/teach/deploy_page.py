@@ -125,8 +125,7 @@ class DeployPage(QWidget):
             "recorded validation mAP50: " + ("none" if score is None else f"{100 * score:.1f} %")
         )
         lines.append(
-            "operating point: "
-            + ("none recorded (runs at 0.5)" if point is None else point)
+            "operating point: " + ("none recorded (runs at 0.5)" if point is None else point)
         )
         result = self.evaluations.get(str(best.parent))
         if result is not None and result.new.map50 is not None:

@@ -1,4 +1,4 @@
-"""Teach > Evaluate: the new model beside the cell's current one on the held-out images, per
+"""Teach > Evaluate: the new model beside the cell's current one on the run's test images, per
 part (AP, direction accuracy, angle error), with the misses and false positives of each."""
 
 from __future__ import annotations

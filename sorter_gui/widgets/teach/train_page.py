@@ -195,7 +195,8 @@ class TrainPage(QWidget):
         self.progress.setFormat("%v / %m iterations")
         self.status.setText(
             f"training on {built.train_images} images, {built.val_images} to choose the model,"
-            f" {built.test_images} kept apart to test it ({built.boxes} boxes), on the {'GPU' if plan.device.startswith('cuda') else 'CPU'};"
+            f" {built.test_images} kept apart to test it ({built.boxes} boxes), on the"
+            f" {'GPU' if plan.device.startswith('cuda') else 'CPU'};"
             f" run folder {run}"
         )
         self.process.start(plan)
