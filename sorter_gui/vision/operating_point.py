@@ -213,7 +213,8 @@ def choose_operating_point(
         best = int(reaching[np.argmax(recall[reaching])])
         rule = f"precision >= {target_precision:g}, highest recall"
     else:
-        f1 = np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), 0)
+        total = precision + recall
+        f1 = np.divide(2 * precision * recall, total, out=np.zeros_like(total), where=total > 0)
         best = int(np.argmax(f1))
         rule = "best F1" + (
             f" (no threshold reaches precision {target_precision:g})"

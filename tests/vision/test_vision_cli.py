@@ -130,7 +130,16 @@ def test_detect_then_eval(synth_dir: Path, tmp_path: Path, capsys) -> None:
     out = capsys.readouterr().out
     assert "(a) category" in out and "(c) direction accuracy" in out
     m = json.loads(metrics.read_text())
-    assert set(m) == {"category", "category_direction", "direction_accuracy", "angle", "per_class"}
+    assert set(m) == {
+        "category",
+        "category_direction",
+        "direction_accuracy",
+        "angle",
+        "per_class",
+        "operating_point",
+    }
+    # no --model or --score-threshold: the figures at the old default threshold, said so
+    assert m["operating_point"]["threshold"] == 0.5 and "score threshold 0.500: the default" in out
     assert 0.0 <= m["category"]["map50"] <= 1.0 and set(m["category"]) == {"map50", "map50_95"}
     assert len(m["per_class"]) == 15
 
