@@ -33,10 +33,13 @@ from typing import Any
 import torch
 
 from sorter_gui import shipped
+from sorter_gui.config import save_toml
 from sorter_gui.fileio import atomic_write_json
 from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset
 from sorter_gui.vision.diffddet import load_detector
 from sorter_gui.vision.diffddet.checkpoint import operating_point_of, read_checkpoint
+from sorter_gui.vision.diffddet.config import RunConfig, load_run_config
+from sorter_gui.vision.diffddet.finetune import finetune_model_config
 from sorter_gui.vision.diffddet.train_cli import main as train_main
 from sorter_gui.vision.diffddet.validate import EVAL_SCORE_THRESHOLD
 from sorter_gui.vision.evaluate import detect_dataset, evaluate_report
@@ -90,6 +93,20 @@ def score(model: Path, test: CocoDataset) -> dict[str, Any]:
         "operating_point": None if point is None else point.to_dict(),
         "ms_per_image": 1000.0 * sum(seconds) / max(len(seconds), 1),
     }
+
+
+def input_config(init: Path, size: str, work: Path) -> Path:
+    """The fine-tune's network (from ``init``) at another input size ``WxH``, with the shipped
+    fine-tuning [train]: a sorter-train --config."""
+    try:
+        width, height = (int(v) for v in size.lower().split("x"))
+    except ValueError:
+        raise SystemExit(f"--input {size}: expected WIDTHxHEIGHT, e.g. 416x416") from None
+    model = finetune_model_config(init).model_copy(
+        update={"input_width": width, "input_height": height}
+    )
+    train = load_run_config(shipped.detector_config("finetune")).train
+    return save_toml(work / f"input{width}x{height}.toml", RunConfig(model=model, train=train))
 
 
 def fine_tune(
@@ -170,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=20.0, help="budget of each run (<= 20)")
     ap.add_argument("--data", type=Path, action="append", default=[], help="extra training set")
     ap.add_argument("--config", type=Path, default=None, help="sorter-train --config (TOML)")
+    ap.add_argument(
+        "--input", default=None, help="train and detect at this input size WxH (e.g. 384x384)"
+    )
     ap.add_argument("--init", type=Path, default=shipped.model_file(), help="model to fine-tune")
     ap.add_argument("--work", type=Path, default=None, help="imported data and runs (tmp)")
     ap.add_argument("--seed", type=int, default=0, help="subset and training seed")
@@ -184,6 +204,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     work = args.work or Path(tempfile.mkdtemp(prefix="sorter-teach-real-"))
     sets = imported(args.data_yaml, work)
+    if args.input is not None:
+        if args.config is not None:
+            print("teach_real: give --config or --input, not both", file=sys.stderr)
+            return 2
+        args.config = input_config(args.init, args.input, work)
     rows: list[dict[str, Any]] = []
     if args.score is not None:
         rows.append({"label": str(args.score), "score": score(args.score, sets["test"])})
