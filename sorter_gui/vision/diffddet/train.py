@@ -44,6 +44,7 @@ from sorter_gui.vision.diffddet.checkpoint import (
     catalogue_of,
     load_state,
     model_config_of,
+    operating_point_of,
     read_checkpoint,
     save_checkpoint,
 )
@@ -183,6 +184,7 @@ def train(
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     start = 0
     best = -1.0
+    operating_point: OperatingPoint | None = None
     elapsed_before = 0.0
     # an angle refiner knows no part list: the run's checkpoints carry the one it started from
     carried: dict[str, Any] = {}
@@ -201,6 +203,8 @@ def train(
             scaler.load_state_dict(payload["scaler"])
         start = int(payload["iteration"])
         best = float(payload.get("best", -1.0))
+        if (out / "best.pt").is_file():
+            operating_point = operating_point_of(read_checkpoint(out / "best.pt"), out / "best.pt")
         elapsed_before = float(payload.get("elapsed_s", 0.0))
         log.info("resumed %s at iteration %d", last_path, start)
     elif last_path.is_file() and is_main:
@@ -241,7 +245,6 @@ def train(
     validation_s = 0.0  # how long the last validation took: kept in reserve before the budget
     validated_at = -1
     stopped: str | None = None
-    operating_point: OperatingPoint | None = None
 
     def elapsed() -> float:
         return elapsed_before + time.time() - t_start
