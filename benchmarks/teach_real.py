@@ -139,13 +139,13 @@ def row_cells(row: dict[str, Any]) -> list[str]:
     s, t = row["score"], row["score"]["at_threshold"]
     summary = row.get("summary") or {}
     minutes = summary.get("elapsed_s", 0.0) / 60
-    iterations = summary.get("iterations", 0)
-    rate = f"{iterations / minutes:.1f}" if minutes else "n/a"
+    iterations = summary.get("iterations")
+    rate = f"{iterations / minutes:.1f}" if minutes and iterations else "n/a"
     load = summary.get("load_after")
     return [
         row["label"],
-        f"{minutes:.1f}",
-        str(iterations),
+        f"{minutes:.1f}" if summary else "n/a",
+        "n/a" if iterations is None else str(iterations),
         rate,
         pct(s["ap50"]),
         pct(s["ap50_95"]),
