@@ -1,6 +1,7 @@
-"""Teaching the simulated cell from the window, end to end: capture three frames, label two by
-mouse and keys, fine-tune a few iterations in a separate process, evaluate, deploy, and sort
-with the new model."""
+"""Teaching the simulated cell from the window, end to end: capture three frames, label them by
+mouse and keys, fine-tune a few iterations in a separate process (one photo to train on, one to
+choose the model, one kept apart to test it), evaluate on the test photo, deploy, and sort with
+the new model."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from teach_helpers import capture, drag, frame_timeout, ms, open_teach, redraw_b
 
 from sorter_gui.config import load_app_config
 from sorter_gui.sim.cell_config import job_budget_s
-from sorter_gui.teach.models import read_run_record
+from sorter_gui.teach.models import read_run_record, scoring_split
 
 #: sorter-train's start (importing torch on a busy machine), a few iterations, one validation
 TRAIN_BUDGET_S = 300
@@ -35,7 +36,7 @@ def test_capture_label_train_evaluate_deploy_and_sort(
     assert len(meta["calibration"]["mapping_sha256"]) == 64
     assert meta["calibration"]["camera"]["width"] == frames[0].width
 
-    # --- label two of them ----------------------------------------------------------------
+    # --- label them -----------------------------------------------------------------------
     page = ws.page("Label")
     view = page.editor.view
     parts = ws.catalogue.names
@@ -67,6 +68,10 @@ def test_capture_label_train_evaluate_deploy_and_sort(
     qtbot.mouseClick(page.complete, Qt.MouseButton.LeftButton)
     assert page.editor.labels.complete and page.editor.labels.pending == 0
     assert page.list.item(0).text().startswith("✓") and page.list.item(2).text().startswith("·")
+    qtbot.keyClick(view, Qt.Key.Key_PageDown)  # the third: its pre-labels accepted as they are
+    assert page.index == 2
+    qtbot.keyClick(view, Qt.Key.Key_C)
+    assert json.loads(ws.store.path_for(frames[2].image).read_text())["complete"]
 
     # --- train ------------------------------------------------------------------------------
     train = ws.page("Train")
@@ -85,7 +90,8 @@ def test_capture_label_train_evaluate_deploy_and_sort(
     run = ws.training.plan.run_dir
     assert outcome.best == run / "best.pt"
     assert "--init" in ws.training.plan.arguments
-    assert read_run_record(run)["train_images"] == 1 and read_run_record(run)["val_images"] == 1
+    record = read_run_record(run)
+    assert (record["train_images"], record["val_images"], record["test_images"]) == (1, 1, 1)
     assert train.loss_xy[0] == [1.0, 2.0, 3.0] and train.val_xy[0] == [3.0]
     assert train.progress.value() == 3
     assert len(shown) > 5  # the camera kept running while it trained
@@ -97,6 +103,8 @@ def test_capture_label_train_evaluate_deploy_and_sort(
     with qtbot.waitSignal(ws.evaluation.finished, timeout=120_000) as done:
         qtbot.mouseClick(evaluate.evaluate_button, Qt.MouseButton.LeftButton)
     result = done.args[0]
+    # scored on the run's test photo, which training never saw
+    assert scoring_split(run) == run / "data" / "test"
     assert result.images == 1 and result.ground_truth == cell_config.sim.parts
     assert set(result.new.parts) == set(parts)
     assert evaluate.table.rowCount() == len(parts)
