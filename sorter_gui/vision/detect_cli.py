@@ -125,9 +125,6 @@ def run(args: argparse.Namespace) -> int:
         cli_common.output_dir(args.draw, "--draw")
     inputs = list_inputs(args.input)
     detector = make_detector(args)
-    describe = getattr(detector, "threshold_source", None)
-    if callable(describe):
-        print(f"{detector.name}: score threshold {detector.score_threshold:.3f}, {describe()}")
     results = []
     elapsed = 0.0
     for image_id, file in inputs:
@@ -154,10 +151,17 @@ def run(args: argparse.Namespace) -> int:
             write_image(args.draw / f"{file.stem}.png", drawn)
     if args.json is not None:
         save_results(args.json, results)
+    describe = getattr(detector, "threshold_source", None)
+    threshold = (
+        f"; score threshold {detector.score_threshold:.3f}, {describe()}"
+        if callable(describe)
+        else ""
+    )
     print(
         f"{detector.name}: {len(results)} detections in {len(inputs)} images, "
         f"{1000.0 * elapsed / len(inputs):.1f} ms per image"
         + ("" if args.json is None else f"; wrote {args.json}")
+        + threshold
     )
     return 0
 

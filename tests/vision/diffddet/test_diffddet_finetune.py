@@ -96,8 +96,11 @@ def test_import_finetune_detect(tmp_path: Path, base_model: Path, names, capsys)
     image = train_set.image_path(train_set.images[0])
     code = detect_cli.main([str(image), "--model", str(run / "best.pt"), "--score-threshold", "0"])
     assert code == 0
-    labels = [line.split()[0] for line in capsys.readouterr().out.splitlines()[1:-1]]
+    out = capsys.readouterr().out
+    labels = [line.split()[0] for line in out.splitlines()[1:-1]]
     assert labels and all(label[:-1] in names and label[-1] in "0123" for label in labels)
+    # and the threshold it ran at, with where it came from
+    assert "score threshold 0.000, set in the configuration (the model's operating point" in out
 
 
 def test_init_without_config_uses_the_shipped_finetune_settings(
