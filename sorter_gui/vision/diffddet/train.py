@@ -57,7 +57,7 @@ from sorter_gui.vision.diffddet.finetune import (
 )
 from sorter_gui.vision.diffddet.model import DiffDDet
 from sorter_gui.vision.diffddet.selection import describe_split, shared_images
-from sorter_gui.vision.diffddet.validate import validate_scored
+from sorter_gui.vision.diffddet.validate import subset, validate_scored
 from sorter_gui.vision.operating_point import OperatingPoint, ScoredMatches, choose_operating_point
 
 log = logging.getLogger(__name__)
@@ -141,14 +141,15 @@ def train(
     device: str = "cpu",
     on_progress: Callable[[Progress], None] | None = None,
     init: str | Path | None = None,
-    selected_on: str | None = None,
+    selection: str = "validation",
 ) -> dict[str, Any]:
     """Train; returns a summary (iterations done, best validation score, timings).
 
     Several training datasets are read as one; with several validation sets the score is
     the mean of theirs. ``init`` starts a new run from a checkpoint's weights (the tensors
     whose name and shape fit, the class tower by part name; see :func:`init_from`).
-    ``selected_on`` names the validation data in the records (default: its folders). Without
+    ``selection`` names the validation data's role in the records (with its folders and the
+    images a check reads: at most ``[train] val_images`` of each set). Without
     validation sets nothing is selected: ``best.pt`` is the last weights, with no operating
     point (``sorter-train`` holds a part of the training data out instead)."""
     train_sets = [data] if isinstance(data, CocoDataset) else list(data)
@@ -160,8 +161,9 @@ def train(
             "point are chosen on images the run trains on",
             overlap,
         )
-    if selected_on is None:
-        selected_on = describe_split("validation", val_sets) if val_sets else None
+    # a check reads at most val_images of each set: those are the images that select
+    val_sets = [subset(v, cfg.train.val_images) for v in val_sets]
+    selected_on = describe_split(selection, val_sets) if val_sets else None
     parts = training_catalogue(train_sets, val_sets, cfg.model.parts)
     cfg = cfg.model_copy(update={"model": cfg.model.model_copy(update={"parts": parts})})
     train_sets = [on_parts(d, parts) for d in train_sets]

@@ -32,7 +32,7 @@ from sorter_gui.vision.diffddet.checkpoint import CheckpointError, read_checkpoi
 from sorter_gui.vision.diffddet.config import RunConfig, TrainConfig, load_run_config
 from sorter_gui.vision.diffddet.data import training_catalogue
 from sorter_gui.vision.diffddet.finetune import finetune_model_config
-from sorter_gui.vision.diffddet.selection import SelectionError, describe_split, hold_out
+from sorter_gui.vision.diffddet.selection import SelectionError, hold_out
 from sorter_gui.vision.diffddet.train import (
     Progress,
     setup_distributed,
@@ -152,7 +152,7 @@ def with_train(cfg: RunConfig, **changes: object) -> RunConfig:
 
 def hold_out_for_selection(
     data: list[CocoDataset], train_cfg: TrainConfig
-) -> tuple[list[CocoDataset], list[CocoDataset], dict[str, object], str]:
+) -> tuple[list[CocoDataset], list[CocoDataset], dict[str, object]]:
     """No --val: a seeded share of each training set held out to choose the checkpoint and
     the operating point (never trained on); said in the log and the summary."""
     pairs = [hold_out(d, train_cfg.holdout_fraction, train_cfg.seed) for d in data]
@@ -172,7 +172,7 @@ def hold_out_for_selection(
         "images": count,
         "files": [e.file_name for v in held for e in v.images],
     }
-    return kept, held, record, describe_split(f"held out of --data (seed {train_cfg.seed})", held)
+    return kept, held, record
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -199,9 +199,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         data = [CocoDataset.load(d) for d in args.data]
         val = [CocoDataset.load(v) for v in args.val or []]
         training_catalogue(data, val, cfg.model.parts)  # refused before anything starts
-        held_out, selected_on = None, None
+        held_out, selection = None, "validation"
         if not val:
-            data, val, held_out, selected_on = hold_out_for_selection(data, cfg.train)
+            data, val, held_out = hold_out_for_selection(data, cfg.train)
+            selection = f"held out of --data (seed {cfg.train.seed})"
         distributed = setup_distributed(device)
         rank = dist.get_rank() if distributed else 0
         bar = None
@@ -252,7 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 device=device,
                 on_progress=on_progress,
                 init=args.init,
-                selected_on=selected_on,
+                selection=selection,
             )
         except BaseException:
             if bar is not None:
