@@ -45,6 +45,7 @@ from sorter_gui.hardware.camera_factory import make_camera
 from sorter_gui.planning.grasp_clearance import JawGeometry
 from sorter_gui.vision.detection import Detector
 from sorter_gui.vision.detector_backends import detector_backend, model_file
+from sorter_gui.vision.operating_point import DEFAULT_THRESHOLD
 
 log = logging.getLogger(__name__)
 
@@ -93,7 +94,7 @@ class CellParts:
 
     def job_settings(self) -> JobSettings:
         assert self.parts is not None
-        return job_settings(self.config, self.mapping, self.parts, self.world)
+        return job_settings(self.config, self.mapping, self.parts, self.world, self.detector)
 
 
 def force_sim(config: AppConfig) -> AppConfig:
@@ -279,9 +280,10 @@ def job_settings(
     mapping: PlanarMapping,
     parts: CellCatalogue,
     table: SimulatedTable | None = None,
+    detector: Detector | None = None,
 ) -> JobSettings:
     """What a job is given; ``table``: the simulated table (its fiducials, where the config
-    names none)."""
+    names none); ``detector``: the one in use (its own score threshold)."""
     return JobSettings(
         mapping=mapping,
         bins=dict(parts.bins),
@@ -294,21 +296,31 @@ def job_settings(
         min_angle_confidence=config.job.min_angle_confidence,
         relooks=config.job.relooks,
         config_snapshot=config.model_dump(mode="json"),
-        room=room_settings(config),
+        room=room_settings(config, detector),
         max_pushes=config.job.singulation_pushes,
         drift=drift_settings(config, table),
         on_drift=config.job.on_drift,
     )
 
 
-def room_settings(config: AppConfig) -> RoomSettings:
+def operating_score(config: AppConfig, detector: Detector | None) -> float:
+    """The score below which a detection is an obstacle, never a part: ``[detector]
+    score_threshold`` where set, else the detector's own (a model's operating point), else
+    0.5 (the classical detector keeps every score)."""
+    if config.detector.score_threshold is not None:
+        return config.detector.score_threshold
+    own = getattr(detector, "score_threshold", None)
+    return float(own) if own else DEFAULT_THRESHOLD
+
+
+def room_settings(config: AppConfig, detector: Detector | None = None) -> RoomSettings:
     """How the job judges a grasp's room: the jaws of ``[arm]``, the arm's limits, the
     detector's operating score, the grasp tolerance and foreground test of ``[job]``."""
     arm = config.arm
     return RoomSettings(
         jaws=JawGeometry(arm.jaw_width_mm, arm.jaw_thickness_mm, arm.jaw_opening_mm),
         limits=arm.limits.build(),
-        operating_score=config.detector.score_threshold,
+        operating_score=operating_score(config, detector),
         tolerance_deg=config.job.grasp_tolerance_deg,
         foreground=config.job.foreground_check,
     )

@@ -86,7 +86,9 @@ class CellServices:
         self.parts.parts = parts
         self.planner.config = config.planner
         self.job.plan_fn = plan_function(config.planner)
-        self.job.settings = job_settings(config, self.parts.mapping, parts, world)
+        self.job.settings = job_settings(
+            config, self.parts.mapping, parts, world, self.parts.detector
+        )
         if records_file(config) != records_file(old):
             if self.records is not None:
                 self.records.close()
