@@ -75,8 +75,10 @@ def rectangle(
 _SIGNS = ((-1, -1), (1, -1), (1, 1), (-1, 1))
 
 
-def overlap(pa: Polygon, pb: Polygon, margin_mm: float = 0.0) -> bool:
-    """Whether two convex polygons come within ``margin_mm`` of each other (separating axes)."""
+def separation_mm(pa: Polygon, pb: Polygon) -> float:
+    """The widest gap between two convex polygons along their edges' normals (separating
+    axes): positive when they are apart (a lower bound on their distance), else <= 0."""
+    best = -math.inf
     for poly in (pa, pb):
         n = len(poly)
         for i in range(n):
@@ -86,9 +88,13 @@ def overlap(pa: Polygon, pb: Polygon, margin_mm: float = 0.0) -> bool:
                 continue
             axis = np.array([-edge[1], edge[0]]) / norm
             qa, qb = pa @ axis, pb @ axis
-            if qa.max() + margin_mm <= qb.min() or qb.max() + margin_mm <= qa.min():
-                return False
-    return True
+            best = max(best, float(qb.min() - qa.max()), float(qa.min() - qb.max()))
+    return best
+
+
+def overlap(pa: Polygon, pb: Polygon, margin_mm: float = 0.0) -> bool:
+    """Whether two convex polygons come within ``margin_mm`` of each other (touching is not)."""
+    return separation_mm(pa, pb) < margin_mm
 
 
 def overlap_area(pa: Polygon, pb: Polygon) -> float:

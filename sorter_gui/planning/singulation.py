@@ -18,7 +18,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sorter_gui.planning.grasp_clearance import Footprint, JawGeometry, Polygon, overlap
+from sorter_gui.planning.grasp_clearance import (
+    Footprint,
+    JawGeometry,
+    Polygon,
+    overlap,
+    separation_mm,
+)
 
 START_GAP_MM = 1.5  # the closed jaws come down this far behind the part
 # the jaws' line off the part's centre (mm, across the push): off-centre pushes reach a part
@@ -53,20 +59,8 @@ def swept(jaws: JawGeometry, start: np.ndarray, end: np.ndarray, axis_deg: float
 
 
 def gap_mm(pa: Polygon, pb: Polygon) -> float:
-    """A lower bound on the distance between two convex polygons (0 when they overlap): the
-    widest gap along their edges' normals."""
-    best = 0.0
-    for poly in (pa, pb):
-        n = len(poly)
-        for i in range(n):
-            edge = poly[(i + 1) % n] - poly[i]
-            norm = math.hypot(edge[0], edge[1])
-            if norm == 0:
-                continue
-            axis = np.array([-edge[1], edge[0]]) / norm
-            qa, qb = pa @ axis, pb @ axis
-            best = max(best, float(qb.min() - qa.max()), float(qa.min() - qb.max()))
-    return best
+    """A lower bound on the distance between two convex polygons (0 when they overlap)."""
+    return max(0.0, separation_mm(pa, pb))
 
 
 def plan_push(
