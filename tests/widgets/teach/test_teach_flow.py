@@ -12,11 +12,20 @@ from PySide6.QtCore import Qt
 from teach_helpers import capture, drag, frame_timeout, ms, open_teach, redraw_by_hand
 
 from sorter_gui.config import load_app_config
-from sorter_gui.sim.cell_config import job_budget_s
+from sorter_gui.sim.cell_config import job_budget_s, sim_config
 from sorter_gui.teach.models import read_run_record, scoring_split
 
 #: sorter-train's start (importing torch on a busy machine), a few iterations, one validation
 TRAIN_BUDGET_S = 300
+
+
+@pytest.fixture
+def cell_config(tmp_path):
+    """The flow sorts at the fixed 0.5 set in the config: a few iterations choose no usable
+    operating point (one validation photo of 4 parts leaves only the surest part above it)."""
+    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1)
+    detector = config.detector.model_copy(update={"score_threshold": 0.5})
+    return config.model_copy(update={"detector": detector})
 
 
 def test_capture_label_train_evaluate_deploy_and_sort(
@@ -130,4 +139,4 @@ def test_capture_label_train_evaluate_deploy_and_sort(
         qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
     summary = job.args[0]
     assert summary["state"] == "done" and summary["parts_left"] == 0, summary
-    assert services.parts.world.parts == ()
+    assert services.parts.world.parts == (), (summary, services.detector.detector.score_threshold)
