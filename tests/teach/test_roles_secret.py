@@ -17,8 +17,11 @@ def test_set_and_check_stores_only_a_salted_hash(tmp_path):
     assert not s.is_set()
     s.set("4711", "4711")
     text = s.path.read_text()
-    assert "4711" not in text
     record = json.loads(text)
+    # the secret in no field, as text or hex (the salt and hash are random hex: "4711" may
+    # occur inside them by chance, so the fields are compared, not the whole text)
+    assert all(v != "4711" and b"4711".hex() not in str(v) for v in record.values())
+    assert '"4711"' not in text
     assert record["kdf"] == "scrypt" and len(bytes.fromhex(record["salt"])) == 16
     assert stat.S_IMODE(s.path.stat().st_mode) == 0o600
     assert s.check("4711") and not s.check("4712") and not s.check("")
