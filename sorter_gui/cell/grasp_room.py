@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -217,6 +218,29 @@ class RoomSettings:
     max_occupied: float = 0.25
     explained_grow_mm: float = 0.8
 
+    def choose(
+        self,
+        x: float,
+        y: float,
+        axis_deg: float,
+        width_mm: float,
+        others: Sequence[Footprint],
+        **more: Any,
+    ) -> GraspChoice:
+        """:func:`choose_grasp` with these jaws, tolerance, step and margin."""
+        return choose_grasp(
+            x,
+            y,
+            axis_deg,
+            width_mm,
+            self.jaws,
+            others,
+            tolerance_deg=self.tolerance_deg,
+            step_deg=self.step_deg,
+            margin_mm=self.margin_mm,
+            **more,
+        )
+
 
 def look_at_table(
     tasks: Sequence[PickTask],
@@ -295,16 +319,12 @@ def _room(
         r = wrap_degrees(task.r + (angle - table_axis))
         return room.limits.violation(Pose(x, y, grip_z_mm, r)) is None
 
-    choice: GraspChoice = choose_grasp(
+    choice = room.choose(
         x,
         y,
         table_axis,
         width,
-        room.jaws,
         others,
-        tolerance_deg=room.tolerance_deg,
-        step_deg=room.step_deg,
-        margin_mm=room.margin_mm,
         occupied=occupied,
         max_occupied=room.max_occupied,
         reachable=reachable,

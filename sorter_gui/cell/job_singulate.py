@@ -19,7 +19,7 @@ from sorter_gui.cell.job_tally import JobTally
 from sorter_gui.domain.angles import wrap_degrees
 from sorter_gui.domain.arm import ArmError, ArmLimitError, ArmStopped, Pose
 from sorter_gui.domain.states import JobEventKind, JobState
-from sorter_gui.planning.grasp_clearance import Footprint, Polygon, choose_grasp, lies_on
+from sorter_gui.planning.grasp_clearance import Footprint, Polygon, lies_on
 from sorter_gui.planning.singulation import Push, plan_push
 
 log = logging.getLogger(__name__)
@@ -80,21 +80,9 @@ class Singulator:
     def _frees(self, part: PartRoom, moved: Footprint, others: list[Footprint]) -> bool:
         room = self.settings.room
         assert room is not None
-        length, width, axis = sides_mm(moved.corners)
+        _length, width, axis = sides_mm(moved.corners)
         x, y = moved.centre
-        del length
-        choice = choose_grasp(
-            x,
-            y,
-            axis,
-            width,
-            room.jaws,
-            others,
-            tolerance_deg=room.tolerance_deg,
-            step_deg=room.step_deg,
-            margin_mm=room.margin_mm,
-        )
-        return choice.free
+        return room.choose(x, y, axis, width, others).free
 
     def _in_view(self, moved: Footprint, size: tuple[int, int]) -> bool:
         """The pushed part stays in the camera's view, a margin from its edges."""
