@@ -82,6 +82,21 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="other renderable parts drawn unlabelled among them (0 to 3 per image)",
     )
+    synth.add_argument(
+        "--table",
+        choices=("apart", "hostile"),
+        default="apart",
+        help="apart: parts apart on plain mats (default); hostile: the hostile table's generator "
+        "(touching parts and heaps, unlabelled strangers, printed sheets, light casts, glints)",
+    )
+    synth.add_argument(
+        "--parts-per-image",
+        type=integer(1, 200),
+        nargs=2,
+        default=None,
+        metavar=("MIN", "MAX"),
+        help="parts drawn per image (default 4 14)",
+    )
     synth.add_argument("--format", choices=IMAGE_FORMATS, default="png", help="image files")
     synth.add_argument(
         "--workers",
@@ -190,6 +205,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
         return fail(f"{args.out} already holds a dataset (pass --force to replace it)")
     if args.width < 32 or args.height < 32:
         return fail(f"image size must be at least 32x32 (got {args.width}x{args.height})")
+    if args.parts_per_image is not None and args.parts_per_image[0] > args.parts_per_image[1]:
+        low, high = args.parts_per_image
+        return fail(f"--parts-per-image: expected MIN <= MAX, got {low} {high}")
     # the simulator's renderer, installed as the dataset renderer "synth"
     write_synth_dataset = plugins.load(plugins.DATASET_RENDERER, "synth")
     started = time.perf_counter()
@@ -203,6 +221,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=_progress_printer(args.images),
         angles=args.angles,
+        table=args.table,
+        **({} if args.parts_per_image is None else {"parts": tuple(args.parts_per_image)}),
         **({} if args.parts is None else {"catalogue": tuple(args.parts)}),
         **({"distractors": tuple(args.distractors)} if args.distractors else {}),
     )

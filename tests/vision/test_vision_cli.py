@@ -106,6 +106,19 @@ def test_dataset_cli_errors(tmp_path: Path, capsys) -> None:
     assert info.value.code == 2
 
 
+def test_synth_hostile_table(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "hostile"
+    argv = ["synth", "--images", "2", "--seed", "4", "--out", str(out), "--width", "320"]
+    argv += ["--height", "256", "--table", "hostile", "--parts-per-image", "9", "9"]
+    assert dataset_cli.main(argv) == 0
+    dataset = CocoDataset.load(out)
+    assert dataset.info["options"]["table"] == "hostile"
+    assert [len(dataset.annotations_for(e.id)) for e in dataset.images] == [9, 9]
+    bad = ["synth", "--images", "1", "--out", str(tmp_path / "b"), "--parts-per-image", "5", "2"]
+    assert dataset_cli.main(bad) == 2
+    assert "expected MIN <= MAX, got 5 2" in one_line_error(capsys, "sorter-dataset")
+
+
 def test_detect_then_eval(synth_dir: Path, tmp_path: Path, capsys) -> None:
     pred = tmp_path / "pred.json"
     draw = tmp_path / "draw"
