@@ -188,6 +188,11 @@ def content_problems(
     return found
 
 
+def _direction_agrees(angle: float, direction: int) -> bool:
+    # files keep angles to 0.001°: one rounded onto a class boundary may be either neighbour's
+    return any(direction_of_angle(angle + d) == direction for d in (-1e-3, 0.0, 1e-3))
+
+
 def _orientation_problems(a: Annotation, where: str) -> list[str]:
     if a.direction is None:
         return []
@@ -195,7 +200,7 @@ def _orientation_problems(a: Annotation, where: str) -> list[str]:
         return [f"{where}: bad direction {a.direction} (expected 0, 1, 2 or 3, or none)"]
     if a.angle is None:
         return []
-    if direction_of_angle(a.angle) != a.direction:
+    if not _direction_agrees(a.angle, a.direction):
         return [
             f"{where}: angle {a.angle:g}° means direction {direction_of_angle(a.angle)}"
             f" but direction is {a.direction}"

@@ -88,6 +88,16 @@ def test_validation_errors_name_the_problem(tmp_path: Path, change, expected: st
     assert ANNOTATIONS_FILE in str(info.value)
 
 
+def test_angle_rounded_onto_a_class_boundary_keeps_its_direction(tmp_path: Path) -> None:
+    # 157.4996° is direction 3; the file keeps 157.5, which rounds to direction 0
+    make_dataset(tmp_path, images=1)
+    edit_json(tmp_path, lambda d: d["annotations"][0].update(angle=157.5, direction=3))
+    assert CocoDataset.load(tmp_path).annotations[0].direction == 3
+    edit_json(tmp_path, lambda d: d["annotations"][0].update(angle=157.6, direction=3))
+    with pytest.raises(DatasetError, match=r"angle 157\.6° means direction 0"):
+        CocoDataset.load(tmp_path)
+
+
 def test_missing_image_and_malformed_json(tmp_path: Path) -> None:
     make_dataset(tmp_path, images=2)
     (tmp_path / "img_001.png").unlink()
