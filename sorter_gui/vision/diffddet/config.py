@@ -128,7 +128,9 @@ class TrainConfig(StrictModel):
     val_images: int = Field(100, ge=1, description="at most this many val images per check")
     log_every: int = Field(10, ge=1)
     seed: int = 0
-    num_workers: int = Field(0, ge=0)
+    num_workers: int = Field(
+        1, ge=0, le=1, description="a thread making the next batch while this one trains (0: none)"
+    )
     threads: int = Field(0, ge=0, description="torch CPU threads; 0 leaves torch's default")
     augment: bool = True
     amp: bool = Field(True, description="mixed precision, used only on CUDA")

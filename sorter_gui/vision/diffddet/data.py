@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -164,6 +165,32 @@ class BatchSource:
             sample = self.augmenter(sample, rng)
             sample = resize_sample(sample, self.width, self.height)
         return sample
+
+
+class PrefetchingBatches:
+    """A :class:`BatchSource` whose next iteration's batch is made on a worker thread while the
+    current one trains. Reading and augmenting images is OpenCV and numpy work that lets go of
+    the GIL, so one core prepares while torch computes; the batches are the source's own."""
+
+    def __init__(self, source: BatchSource) -> None:
+        self.source = source
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="train-batches")
+        self._ahead: tuple[int, Future[tuple[torch.Tensor, list[Target]]]] | None = None
+
+    def batch(self, iteration: int) -> tuple[torch.Tensor, list[Target]]:
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and ahead[0] == iteration:
+            made = ahead[1].result()
+        else:
+            if ahead is not None:
+                ahead[1].cancel()
+            made = self.source.batch(iteration)
+        self._ahead = (iteration + 1, self._pool.submit(self.source.batch, iteration + 1))
+        return made
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._ahead = None
 
 
 def collate(samples: Sequence[Sample]) -> tuple[torch.Tensor, list[Target]]:

@@ -49,7 +49,13 @@ from sorter_gui.vision.diffddet.checkpoint import (
     save_checkpoint,
 )
 from sorter_gui.vision.diffddet.config import RunConfig
-from sorter_gui.vision.diffddet.data import BatchSource, DatasetMix, on_parts, training_catalogue
+from sorter_gui.vision.diffddet.data import (
+    BatchSource,
+    DatasetMix,
+    PrefetchingBatches,
+    on_parts,
+    training_catalogue,
+)
 from sorter_gui.vision.diffddet.finetune import (
     describe_resize,
     is_class_tensor,
@@ -229,7 +235,7 @@ def train(
             device_ids=[local_rank] if "cuda" in device else None,
             find_unused_parameters=True,
         )
-    source = BatchSource(
+    batches = BatchSource(
         DatasetMix(train_sets),
         cfg.model.input_width,
         cfg.model.input_height,
@@ -238,6 +244,7 @@ def train(
         seed=tcfg.seed,
         rank=rank,
     )
+    source = PrefetchingBatches(batches) if tcfg.num_workers else batches
     stop = _StopFlag()
     if is_main:
         stop.install()
@@ -374,6 +381,8 @@ def train(
         if should_stop:
             log.info("stopping at iteration %d (%s)", it, stopped)
             break
+    if isinstance(source, PrefetchingBatches):
+        source.close()
     if is_main and not val_sets:
         # without validation, the last weights are the ones to ship
         save_checkpoint(
