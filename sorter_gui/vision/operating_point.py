@@ -21,6 +21,9 @@ import numpy as np
 DEFAULT_THRESHOLD = 0.5
 #: the precision training aims for when it chooses the threshold
 TARGET_PRECISION = 0.98
+#: a validation split with fewer labelled parts than this chooses no operating point: a
+#: threshold fitted to a handful of parts says nothing about the next table
+MIN_VALIDATION_PARTS = 10
 
 
 class OperatingPointError(ValueError):
@@ -179,6 +182,17 @@ def figures_at(matches: ScoredMatches, threshold: float) -> PointFigures:
         found=tp,
         ground_truth=matches.ground_truth,
         detections=n,
+    )
+
+
+def too_few_parts(matches: ScoredMatches, minimum: int = MIN_VALIDATION_PARTS) -> str | None:
+    """Why ``matches`` may not choose an operating point, in words; None when they may."""
+    if matches.ground_truth >= minimum:
+        return None
+    return (
+        f"no operating point recorded: the validation split has {matches.ground_truth} "
+        f"labelled part(s), fewer than {minimum}; the detector runs at the configuration's "
+        f"score threshold (else the default {DEFAULT_THRESHOLD:g})"
     )
 
 

@@ -58,7 +58,12 @@ from sorter_gui.vision.diffddet.finetune import (
 from sorter_gui.vision.diffddet.model import DiffDDet
 from sorter_gui.vision.diffddet.selection import describe_split, shared_images
 from sorter_gui.vision.diffddet.validate import subset, validate_scored
-from sorter_gui.vision.operating_point import OperatingPoint, ScoredMatches, choose_operating_point
+from sorter_gui.vision.operating_point import (
+    OperatingPoint,
+    ScoredMatches,
+    choose_operating_point,
+    too_few_parts,
+)
 
 log = logging.getLogger(__name__)
 
@@ -187,6 +192,7 @@ def train(
     start = 0
     best = -1.0
     operating_point: OperatingPoint | None = None
+    no_point: str | None = None  # why best.pt records no operating point
     elapsed_before = 0.0
     # an angle refiner knows no part list: the run's checkpoints carry the one it started from
     carried: dict[str, Any] = {}
@@ -275,7 +281,7 @@ def train(
         write_loss_plot(loss_log, out / "loss_plot.png")
 
     def validation(iteration: int) -> None:
-        nonlocal best, validation_s, validated_at, operating_point
+        nonlocal best, validation_s, validated_at, operating_point, no_point
         validated_at = iteration
         if is_main:
             started = time.time()
@@ -284,9 +290,10 @@ def train(
             model.train()
             scored = [m for m, _ in checked]
             score = float(np.mean([validation_score(m) for m in scored]))
-            point = choose_operating_point(
-                ScoredMatches.join([s for _, s in checked]), str(selected_on), tcfg.target_precision
-            )
+            joined = ScoredMatches.join([s for _, s in checked])
+            point = choose_operating_point(joined, str(selected_on), tcfg.target_precision)
+            if no_point is None and (no_point := too_few_parts(joined)) is not None:
+                log.warning("%s", no_point)
             record = {
                 "iteration": iteration,
                 "score": score,
@@ -302,7 +309,8 @@ def train(
             log.info("iteration %d validation %s", iteration, record)
             if score > best:
                 best = score
-                operating_point = point
+                operating_point = None if no_point else point
+                recorded = {} if no_point else {"operating_point": point.to_dict()}
                 save_checkpoint(
                     out / "best.pt",
                     model,
@@ -311,9 +319,10 @@ def train(
                         "val": record,
                         "selected_on": selected_on,
                         "description": f"best of {out.name}",
+                        **({"notes": [no_point]} if no_point else {}),
                     },
                     **carried,
-                    operating_point=point.to_dict(),
+                    **recorded,
                 )
             validation_s = time.time() - started
         if world > 1:
@@ -390,6 +399,7 @@ def train(
         "selected_on": selected_on,
         "selection_overlaps_training": overlap,
         "operating_point": None if operating_point is None else operating_point.to_dict(),
+        **({"operating_point_note": no_point} if no_point else {}),
     }
 
 

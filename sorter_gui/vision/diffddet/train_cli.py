@@ -279,6 +279,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             point = summary.get("operating_point")
             if point is not None:
                 print(f"operating point of best.pt: {OperatingPoint(**point).describe()}")
+            elif summary.get("operating_point_note"):
+                print(summary["operating_point_note"])
         if distributed:
             dist.destroy_process_group()
         return 0

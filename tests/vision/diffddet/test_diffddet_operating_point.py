@@ -24,7 +24,7 @@ from sorter_gui.vision.diffddet.checkpoint import (
 )
 from sorter_gui.vision.diffddet.model import DiffDDet
 from sorter_gui.vision.diffddet.train_cli import main
-from sorter_gui.vision.operating_point import DEFAULT_THRESHOLD
+from sorter_gui.vision.operating_point import DEFAULT_THRESHOLD, MIN_VALIDATION_PARTS
 from sorter_gui.vision.results import detection_to_result, save_results
 
 TINY = """
@@ -56,7 +56,8 @@ holdout_fraction = 0.25
 @pytest.fixture(scope="module")
 def held_out_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("op")
-    bar_dataset(root / "bars", 4, 64, 64, parts=2, grid=(2, 2))
+    # 3 photos of 4 parts held out: enough parts (MIN_VALIDATION_PARTS) to choose on
+    bar_dataset(root / "bars", 12, 64, 64, parts=4, grid=(2, 2))
     (root / "cfg.toml").write_text(TINY)
     out = root / "run"
     args = ["--data", str(root / "bars"), "--config", str(root / "cfg.toml"), "--out", str(out)]
@@ -70,7 +71,7 @@ def test_without_val_a_seeded_part_is_held_out_and_chooses_the_operating_point(
     bars, out = held_out_run
     summary = json.loads((out / "summary.json").read_text())
     held = summary["held_out"]
-    assert held["images"] == 1 and held["seed"] == 0 and held["fraction"] == 0.25
+    assert held["images"] == 3 and held["seed"] == 0 and held["fraction"] == 0.25
     assert "held out of --data (seed 0)" in summary["selected_on"]
     payload = read_checkpoint(out / "best.pt")
     point = operating_point_of(payload, out / "best.pt")
@@ -95,6 +96,28 @@ def test_the_holding_out_is_logged(tmp_path: Path, caplog: pytest.LogCaptureFixt
     bar_dataset(tmp_path / "one", 1, 64, 64, parts=2, grid=(2, 2))
     code = main(["--data", str(tmp_path / "one"), "--config", str(tmp_path / "cfg.toml")])
     assert code == 2
+
+
+def test_too_few_validation_parts_record_no_operating_point(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # one held-out photo of 2 parts: a threshold chosen there would be noise
+    bar_dataset(tmp_path / "bars", 4, 64, 64, parts=2, grid=(2, 2))
+    (tmp_path / "cfg.toml").write_text(TINY)
+    out = tmp_path / "run"
+    args = ["--data", str(tmp_path / "bars"), "--config", str(tmp_path / "cfg.toml")]
+    with caplog.at_level(logging.WARNING, logger="sorter_gui.vision.diffddet.train"):
+        assert main([*args, "--out", str(out), "--no-progress"]) == 0
+    said = f"2 labelled part(s), fewer than {MIN_VALIDATION_PARTS}"
+    assert said in caplog.text and said in capsys.readouterr().out
+    payload = read_checkpoint(out / "best.pt")
+    assert operating_point_of(payload, out / "best.pt") is None
+    assert any(said in note for note in payload["meta"]["notes"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["operating_point"] is None and said in summary["operating_point_note"]
+    detector = load_detector(out / "best.pt")
+    assert detector.score_threshold == DEFAULT_THRESHOLD
+    assert "records no operating point" in detector.threshold_source()
 
 
 def test_the_detector_runs_at_the_models_operating_point_unless_overridden(
