@@ -28,6 +28,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+# the sibling benchmark (run as a script, its folder is on the path): importer, fine-tune, scoring
+import teach_real
 import torch
 
 from sorter_gui import shipped
@@ -35,9 +37,6 @@ from sorter_gui.fileio import atomic_write_json
 from sorter_gui.vision.dataset import ANNOTATIONS_FILE, CocoDataset, ImageEntry
 from sorter_gui.vision.diffddet import load_detector
 from sorter_gui.vision.uncertainty import Uncertainty, rank, score_image
-
-# the sibling benchmark (run as a script, its folder is on the path): importer, fine-tune, scoring
-import teach_real
 
 
 def seeded_split(
