@@ -22,6 +22,7 @@ from sorter_gui.calibration.fiducial_mask import FiducialMask
 from sorter_gui.cell.threads import start_worker, stop_thread
 from sorter_gui.hardware.camera import Frame
 from sorter_gui.vision.detection import Detection, Detector
+from sorter_gui.vision.uncertainty import candidate_detector, threshold_in_use
 
 log = logging.getLogger(__name__)
 
@@ -157,3 +158,12 @@ class DetectorService(QObject):
             detections = detect_off_marks(self.detector, image, self.mask)
         self.last_latency_s = time.monotonic() - t0
         return detections
+
+    def candidates_now(self, image: np.ndarray) -> tuple[list[Detection], float]:
+        """The detector's candidates down to a low score (Teach's uncertainty) and the
+        threshold it reports parts at, in the calling thread, never concurrently with live
+        detection; the detector itself is unchanged."""
+        with self._lock:
+            probe = candidate_detector(self.detector)
+            found = detect_off_marks(probe, image, self.mask)
+            return found, threshold_in_use(self.detector)

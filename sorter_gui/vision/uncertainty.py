@@ -69,9 +69,10 @@ class Uncertainty:
 
 def threshold_in_use(detector: Detector) -> float:
     """The score threshold ``detector`` reports parts at (its operating point or the
-    config's); :data:`DEFAULT_THRESHOLD` for a detector that does not say."""
+    config's); :data:`DEFAULT_THRESHOLD` for a detector that does not say or keeps every score
+    (the classical one: 0), as the job's obstacle test takes it."""
     value = getattr(detector, "score_threshold", None)
-    return float(value) if isinstance(value, int | float) else DEFAULT_THRESHOLD
+    return float(value) if isinstance(value, int | float) and value > 0 else DEFAULT_THRESHOLD
 
 
 def candidate_detector(detector: Detector, floor: float = CANDIDATE_FLOOR) -> Detector:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from PySide6.QtCore import Signal, Slot
+from PySide6.QtCore import Qt, Signal, Slot
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -80,8 +80,10 @@ class LabelPage(QWidget):
         lay.addLayout(bar)
         lay.addWidget(self.editor, 1)
         lay.addLayout(files)
+        self.side = QSplitter(Qt.Orientation.Vertical)
+        self.side.addWidget(self.list)
         split = QSplitter()
-        split.addWidget(self.list)
+        split.addWidget(self.side)
         split.addWidget(centre)
         split.setSizes([220, 1000])
         QVBoxLayout(self).addWidget(split)
@@ -196,6 +198,23 @@ class LabelPage(QWidget):
             return
         self.editor.open(pixmap, labels)
         self._sync(labels)
+
+    def add_side(self, widget: QWidget) -> None:
+        """Another tool below the image list (Teach's proposals)."""
+        self.side.addWidget(widget)
+
+    @Slot(str)
+    def open_image(self, image: str) -> bool:
+        """Show the capture ``image`` (its name under the captures folder)."""
+        names = [f.image for f in self.frames]
+        if image not in names:
+            self.reload()
+            names = [f.image for f in self.frames]
+        if image not in names:
+            self.status.setText(f"{image}: no longer among the captures")
+            return False
+        self.list.setCurrentRow(names.index(image))
+        return True
 
     def step(self, by: int) -> None:
         if self.frames:

@@ -12,6 +12,7 @@ from PySide6.QtWidgets import QLabel, QTabWidget, QVBoxLayout, QWidget
 from sorter_gui.cell.services import CellServices
 from sorter_gui.cell.teach_capture import CaptureService
 from sorter_gui.cell.teach_evaluation import EvaluationService
+from sorter_gui.cell.teach_proposals import ProposalService
 from sorter_gui.cell.teach_training import TrainingProcess
 from sorter_gui.teach.captures import CaptureFolder
 from sorter_gui.teach.catalogue import TeachCatalogue, TeachPart
@@ -24,6 +25,7 @@ from sorter_gui.widgets.teach.catalogue_page import CataloguePage
 from sorter_gui.widgets.teach.deploy_page import DeployPage
 from sorter_gui.widgets.teach.evaluate_page import EvaluatePage
 from sorter_gui.widgets.teach.label_page import LabelPage
+from sorter_gui.widgets.teach.proposals_panel import ProposalsPanel
 from sorter_gui.widgets.teach.train_page import TrainPage
 
 
@@ -49,10 +51,19 @@ class TeachWorkspace(QWidget):
         )
         self.training = TrainingProcess(self)
         self.evaluation = EvaluationService(services.detector, self)
+        self.proposing = ProposalService(
+            services.detector,
+            self.folder,
+            lambda: services.parts.config.job.min_angle_confidence,
+            self,
+        )
 
         self.catalogue_page = CataloguePage(services, self.catalogue)
         self.capture_page = CapturePage(services, self.capture)
         self.label_page = LabelPage(self.folder, self.store, self.catalogue)
+        self.proposals_panel = ProposalsPanel(self.proposing, self.folder, self.store)
+        self.label_page.add_side(self.proposals_panel)
+        self.proposals_panel.open_image.connect(self.label_page.open_image)
         self.train_page = TrainPage(
             services, project, self.folder, self.store, self.catalogue, self.training
         )
@@ -106,6 +117,7 @@ class TeachWorkspace(QWidget):
         self.capture.stop()
         self.train_page.stop()
         self.evaluation.stop()
+        self.proposing.stop()
         self.catalogue_page.stop()
         self.label_page.stop()
 
