@@ -21,8 +21,8 @@ TRAIN_BUDGET_S = 300
 
 @pytest.fixture
 def cell_config(tmp_path):
-    """The flow sorts at the fixed 0.5 set in the config: a few iterations choose no usable
-    operating point (one validation photo of 4 parts leaves only the surest part above it)."""
+    """The flow sorts at the fixed 0.5 set in the config: one validation photo of 4 parts is
+    too few to choose an operating point on (training records none)."""
     config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1)
     detector = config.detector.model_copy(update={"score_threshold": 0.5})
     return config.model_copy(update={"detector": detector})
