@@ -11,10 +11,13 @@ import pytest
 from sorter_gui.vision.dataset import CocoDataset
 from sorter_gui.vision.evaluate import evaluate_report, format_report, scored_results
 from sorter_gui.vision.operating_point import (
+    MIN_VALIDATION_PARTS,
     OperatingPoint,
     OperatingPointError,
+    ScoredMatches,
     choose_operating_point,
     figures_at,
+    too_few_parts,
 )
 
 BOXES = ((10, 10, 40, 30), (60, 10, 90, 30), (10, 50, 40, 70))
@@ -110,6 +113,17 @@ def test_without_detections_the_default_threshold(tmp_path: Path) -> None:
     point = choose_operating_point(matches, "v")
     assert point.threshold == 0.5 and point.recall == 0.0
     assert figures_at(matches, 0.5).images_all_found == 0.0
+
+
+def test_fewer_validation_parts_than_the_minimum_choose_nothing() -> None:
+    def parts(n: int) -> ScoredMatches:
+        found = (np.full(n, 0.9),)
+        return ScoredMatches(np.full(n, 0.9), np.ones(n, bool), n, found, np.full(1, -np.inf))
+
+    assert too_few_parts(parts(MIN_VALIDATION_PARTS)) is None
+    why = too_few_parts(parts(MIN_VALIDATION_PARTS - 1))
+    assert why is not None and f"{MIN_VALIDATION_PARTS - 1} labelled part(s)" in why
+    assert "score threshold (else the default 0.5)" in why
 
 
 def test_a_recorded_operating_point_round_trips_and_bad_values_are_refused() -> None:
