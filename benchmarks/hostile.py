@@ -13,7 +13,7 @@ time) beside the arm's time at real speed (the arm's clock runs ``TIME_SCALE`` f
 Prints one markdown table, both detectors in it.
 
     .venv/bin/python benchmarks/hostile.py [--tables 20] [--parts 24] [--strangers 3]
-        [--detector diffddet|classic] [--bump-px 0] [--json OUT]
+        [--detector diffddet|classic] [--model CHECKPOINT] [--bump-px 0] [--json OUT]
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def run(seed: int, detector: str, args: argparse.Namespace) -> dict[str, Any]:
         update={
             "sim": config.sim.model_copy(update=sim),
             "arm": config.arm.model_copy(update={"time_scale": TIME_SCALE}),
-            "detector": config.detector.model_copy(update={"kind": detector}),
+            "detector": config.detector.model_copy(update=_detector(detector, args)),
         }
     )
     parts = build_cell(config)
@@ -64,7 +64,21 @@ def run(seed: int, detector: str, args: argparse.Namespace) -> dict[str, Any]:
         "wall_seconds": summary.get("wall_seconds", 0.0),
         "left_listed": summary.get("left", []),
         "pushes": len(summary.get("pushes", [])),
+        "events": list(parts.world.events),
+        "table": [
+            {"id": p.id, "part": p.category_name, "x_mm": round(p.x_mm, 1), "y_mm": round(p.y_mm, 1)}
+            for p in parts.world.parts
+        ],
+        "reason": summary.get("reason", ""),
     }
+
+
+def _detector(kind: str, args: argparse.Namespace) -> dict[str, Any]:
+    """The detector's config: ``kind``, and DiffDDet's checkpoint when ``--model`` names one."""
+    update: dict[str, Any] = {"kind": kind}
+    if kind == "diffddet" and args.model is not None:
+        update["model"] = args.model
+    return update
 
 
 def row(detector: str, runs: list[dict[str, Any]]) -> str:
@@ -105,6 +119,7 @@ def report(results: dict[str, list[dict[str, Any]]], args: argparse.Namespace) -
         f"{args.parts} parts and {args.strangers} strangers each, heaps and touching parts, "
         f"drifting light, jaws of real size"
         + (bump if args.bump_px else "")
+        + ("" if args.model is None else f"; DiffDDet model {args.model}")
         + f"; CPU {platform.processor() or platform.machine()}, load {load:.1f}.",
         "",
         "| detector | tables | sorted into own bin | strangers binned | wrong bin | "
@@ -130,8 +145,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bump-at-pick", type=int, default=8)
     ap.add_argument("--config", type=Path, default=shipped.config_file(), help="cell config")
     ap.add_argument("--detector", choices=DETECTORS, default=None, help="default: both")
+    ap.add_argument(
+        "--model", type=Path, default=None, help="a DiffDDet checkpoint (default: the shipped one)"
+    )
     ap.add_argument("--json", type=Path, default=None, help="also write every job's truth")
     args = ap.parse_args(argv)
+    if args.model is not None and not args.model.is_file():
+        ap.error(f"--model {args.model}: no such file; expected a DiffDDet checkpoint (.pt)")
     logging.basicConfig(level=logging.ERROR)
     detectors = (args.detector,) if args.detector else DETECTORS
     results: dict[str, list[dict[str, Any]]] = {d: [] for d in detectors}

@@ -151,6 +151,9 @@ class Foreground:
         fill_px: float = 0.0,
     ) -> None:
         mask, _strength, scale = _FOREGROUND.foreground(image)
+        # the arm's soft shadow and drifting light leave bands of "foreground" that are only the
+        # table under other light: no room taken (a thing of its own colour stays foreground)
+        mask[_FOREGROUND.shadow_like(image)] = 0
         # a small thing's outline with a hole (a nut, a washer) takes all the room inside it
         # (only small ones: a printed sheet's frame must not fill the table)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
