@@ -66,7 +66,12 @@ def run(seed: int, detector: str, args: argparse.Namespace) -> dict[str, Any]:
         "pushes": len(summary.get("pushes", [])),
         "events": list(parts.world.events),
         "table": [
-            {"id": p.id, "part": p.category_name, "x_mm": round(p.x_mm, 1), "y_mm": round(p.y_mm, 1)}
+            {
+                "id": p.id,
+                "part": p.category_name,
+                "x_mm": round(p.x_mm, 1),
+                "y_mm": round(p.y_mm, 1),
+            }
             for p in parts.world.parts
         ],
         "reason": summary.get("reason", ""),

@@ -44,7 +44,8 @@ def compare(run: dict[str, Any], radius: float) -> list[tuple[str, str, str, str
         job = "-"
         if place is not None and listed:
             near = min(
-                listed, key=lambda e: math.dist((e["x_mm"], e["y_mm"]), (place["x_mm"], place["y_mm"]))
+                listed,
+                key=lambda e: math.dist((e["x_mm"], e["y_mm"]), (place["x_mm"], place["y_mm"])),
             )
             if math.dist((near["x_mm"], near["y_mm"]), (place["x_mm"], place["y_mm"])) <= radius:
                 job = near["reason"]

@@ -61,6 +61,7 @@ from sorter_gui.planning import PlanItem, PlanProblem
 from sorter_gui.planning.problem import order_length
 
 log = logging.getLogger(__name__)
+AIMED_MM = 3.0  # a miss this near a part's centre was a grasp at that part
 
 
 class SortJob:
@@ -383,12 +384,21 @@ class SortJob:
         # turn to the blocked ones (and an empty jaw never keeps a round going)
         radius, most = self.settings.match_radius_mm, self.settings.max_retries + 1
         parts = []
+        under: dict[str, str] = {}  # part id -> the part taken to lie on it
+        covers = {p.task.id: p.by for p in look.parts if p.reason == LeftReason.COVERED}
         for part in look.parts:
             tries = sum(1 for m in self._misses if math.dist(m, part.task.pick[:2]) <= radius)
-            if part.free and tries and part.overlaps:
-                # missed where it overlaps another: it was the one underneath after all
-                upper = part.overlaps[0]
-                part = replace(part, reason=LeftReason.COVERED, by=upper, detail=f"under {upper}")
+            aimed = any(math.dist(m, part.task.pick[:2]) <= AIMED_MM for m in self._misses)
+            upper = part.overlaps[0] if part.overlaps else ""
+            if part.free and aimed and upper:
+                # missed where it overlaps another: it was the one underneath after all; or,
+                # where that one is taken to lie under this one, the two are only in each
+                # other's way (a push may part them)
+                mutual = under.get(upper) == part.task.id or covers.get(upper) == part.task.id
+                kind = LeftReason.BLOCKED if mutual else LeftReason.COVERED
+                under[part.task.id] = upper
+                detail = f"in the way of {upper}" if mutual else f"under {upper}"
+                part = replace(part, reason=kind, by=upper, detail=detail)
             elif part.free and tries >= most:
                 part = replace(
                     part, reason=LeftReason.MISSED, detail=f"grasped {tries} times, still there"

@@ -23,7 +23,8 @@ from sorter_gui.planning.grasp_clearance import Footprint, Polygon, lies_on
 from sorter_gui.planning.singulation import Push, plan_push
 
 log = logging.getLogger(__name__)
-PER_PART = 2  # pushes that may end near one place
+PER_PART = 2  # pushes that may put a part at one place
+PLACE_MM = 5.0  # a part this near where a push put one is that part, still blocked
 
 
 class Singulator:
@@ -54,13 +55,18 @@ class Singulator:
             return None
         everything = look.footprints()
         best: Push | None = None
+        pushed_before = no_push = 0
         for part in look.deferred:
             if part.reason not in (LeftReason.BLOCKED, LeftReason.STRANGER):
                 continue
             here = part.task.pick[:2]
-            radius = self.settings.match_radius_mm
-            if sum(1 for e in self.tried if math.dist(e["end_mm"], here) <= radius) >= PER_PART:
-                continue  # pushed there before and still blocked: a person's turn
+            # a push of a neighbour ends its jaws near here too: only a part put here counts
+            if (
+                sum(1 for e in self.tried if math.dist(e["part_at_mm"], here) <= PLACE_MM)
+                >= PER_PART
+            ):
+                pushed_before += 1
+                continue  # pushed here before and still blocked: a person's turn
             others = [
                 f for f in everything if f.id != part.task.id and not lies_on(part.footprint, f)
             ]
@@ -73,8 +79,15 @@ class Singulator:
                 inside=lambda moved, size=look.image_size: self._in_view(moved, size),
                 clear=None if look.occupied is None else _clear(look.occupied),
             )
+            no_push += push is None
             if push is not None and (best is None or _rank(push) > _rank(best)):
                 best = push
+        if best is None:
+            log.info(
+                "no singulation push: %d part(s) pushed twice already, %d with no free push",
+                pushed_before,
+                no_push,
+            )
         return best
 
     def _frees(self, part: PartRoom, moved: Footprint, others: list[Footprint]) -> bool:
@@ -143,6 +156,7 @@ class Singulator:
             "part": push.part_id,
             "start_mm": [round(v, 1) for v in push.start],
             "end_mm": [round(v, 1) for v in push.end],
+            "part_at_mm": [round(v, 1) for v in push.part_at],
             "moved_mm": push.moved_mm,
             "frees": push.frees,
             "error": error or None,

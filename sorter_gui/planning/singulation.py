@@ -35,7 +35,8 @@ LATERAL_MM = (0.0, -1.5, 1.5, -3.0, 3.0)
 @dataclass(frozen=True)
 class Push:
     """Slide ``part_id`` by moving the closed jaws from ``start`` to ``end`` (table mm) with
-    their axis at ``axis_deg`` (along the travel); the part ends about ``moved_mm`` further."""
+    their axis at ``axis_deg`` (along the travel); the part ends about ``moved_mm`` further,
+    its centre at ``part_at``."""
 
     part_id: str
     start: tuple[float, float]
@@ -44,6 +45,7 @@ class Push:
     moved_mm: float
     frees: bool
     room_mm: float
+    part_at: tuple[float, float] = (0.0, 0.0)  # where the part's centre should end (mm)
 
 
 def swept(jaws: JawGeometry, start: np.ndarray, end: np.ndarray, axis_deg: float) -> Polygon:
@@ -107,7 +109,8 @@ def plan_push(
             if reachable is not None and not reachable(s, e, angle):
                 continue
             freed = frees(moved) if frees is not None else True
-            push = Push(target.id, s, e, angle, travel, freed, room)
+            at = moved.centre
+            push = Push(target.id, s, e, angle, travel, freed, room, at)
             key = (freed, -travel, room)
             if best is None or key > best[0]:
                 best = (key, push)
