@@ -362,6 +362,11 @@ class ServiceArmLane:
             lambda arm: arm.push(start, end, approach_z_mm), "push", operator=False
         ).result(self._timeout_s)
 
+    def move_clear(self, target: Pose) -> None:
+        self._service.call(lambda arm: arm.move_clear(target), "move clear", operator=False).result(
+            self._timeout_s
+        )
+
     def pose(self) -> Pose:
         return self._service.call(lambda arm: arm.pose(), "pose", operator=False).result(
             self._timeout_s

@@ -300,6 +300,7 @@ def job_settings(
         max_pushes=config.job.singulation_pushes,
         drift=drift_settings(config, table),
         on_drift=config.job.on_drift,
+        look_from=config.job.look_from,
     )
 
 

@@ -54,13 +54,14 @@ from sorter_gui.cell.job_tally import JobTally, settled_counts, status_counts
 from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.records import JobRecords
 from sorter_gui.cell.tasks import PickTask
-from sorter_gui.domain.arm import ArmError
+from sorter_gui.domain.arm import ArmError, ArmStopped, Pose
 from sorter_gui.domain.states import JobEventKind, JobState, PickStatus, RoundKind
 from sorter_gui.hardware.camera import CameraError, Frame
 from sorter_gui.planning import PlanItem, PlanProblem
 from sorter_gui.planning.problem import order_length
 
 log = logging.getLogger(__name__)
+CLEAR_MM = 1.0  # the arm this near the look pose is there
 AIMED_MM = 3.0  # a miss this near a part's centre was a grasp at that part
 
 
@@ -85,10 +86,11 @@ class SortJob:
         if resume is not None and records is None:
             raise ValueError("resuming a job needs its records")
         self.settings = settings
+        self._arm = arm
+        capture = self._clear_view(capture)
         self._capture = capture
         self._detect = detect
         self._plan = plan_fn
-        self._arm = arm
         self.events = JobEvents()
         if listener is not None:
             subscribe(self.events, listener)
@@ -357,6 +359,31 @@ class SortJob:
         if frame is not None:
             self.events.needs_operator.emit(frame, tuple(left))
         self.control.set_state(JobState.NEEDS_OPERATOR, reason)
+
+    def _clear_view(self, capture: Capture) -> Capture:
+        """``capture`` with the arm first moved to ``settings.look_from`` (at approach height)
+        when it is elsewhere: the arm and its shadow out of the frame the job looks at."""
+        look_from = self.settings.look_from
+        if look_from is None:
+            return capture
+
+        def clear_then_capture(after: float) -> Frame:
+            here = self._arm.pose()
+            z = self.settings.approach_z_mm
+            if math.dist((here.x, here.y, here.z), (*look_from, z)) > CLEAR_MM:
+                t0 = time.monotonic()
+                try:
+                    self._arm.move_clear(Pose(look_from[0], look_from[1], z, here.r))
+                except ArmStopped as exc:
+                    if not self.control.stopping:
+                        self.control.external_stop = str(exc)
+                    raise JobCancelled from None
+                finally:
+                    self.tally.arm_seconds += time.monotonic() - t0
+                after = max(after, time.monotonic())  # a frame taken once the arm is there
+            return capture(after)
+
+        return clear_then_capture
 
     def _capture_frame(self, after: float) -> Frame:
         return self.control.wait_out(

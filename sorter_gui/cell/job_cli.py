@@ -66,6 +66,10 @@ class DirectArm:
         with self._lock:
             self.arm.push(start, end, approach_z_mm)
 
+    def move_clear(self, target: Pose) -> None:
+        with self._lock:
+            self.arm.move_clear(target)
+
     def pose(self) -> Pose:
         with self._lock:
             return self.arm.pose()

@@ -26,6 +26,8 @@ class ArmLane(Protocol):
 
     def push(self, start: Pose, end: Pose, approach_z_mm: float) -> None: ...
 
+    def move_clear(self, target: Pose) -> None: ...
+
     def pose(self) -> Pose: ...
 
     def reconnect(self) -> ArmRecovery: ...
@@ -70,6 +72,9 @@ class JobSettings:
     # moved does to the job: "pause" for the operator, "accept" the shift, or "stop"
     drift: DriftSettings | None = None
     on_drift: OnDrift = "pause"
+    # where the arm waits (x, y mm, at approach height) while the camera looks, clear of the
+    # view and of its shadow (None: it looks wherever the arm is)
+    look_from: tuple[float, float] | None = None
 
     @property
     def last_round(self) -> int:

@@ -137,6 +137,11 @@ class JobConfig(StrictModel):
     singulation_pushes: int = Field(
         12, ge=0, le=100, description="pushes that separate blocked parts, per job"
     )
+    look_from: tuple[float, float] | None = Field(
+        None,
+        description="where the arm waits (x_mm, y_mm, at approach height) while the camera "
+        "looks: clear of the view and of the arm's shadow on it (unset: wherever it is)",
+    )
     reject_bin: BinRef | None = Field(
         None,
         description="where the parts the job gives up on go (its retries spent): "

@@ -184,6 +184,14 @@ class Arm(abc.ABC):
         self.move_to(slid, MoveMode.MOVL)
         self.move_to(lifted, MoveMode.MOVL)
 
+    def move_clear(self, target: Pose) -> None:
+        """Jump to ``target`` (its rotation fitted to the wrist), checked before it moves: out of
+        the camera's way before a look."""
+        here = self.pose()
+        target = self.limits.fit_rotation(target)
+        self.check_move(here, target, MoveMode.JUMP)
+        self.move_to(target, MoveMode.JUMP)
+
     def __enter__(self) -> Arm:
         self.connect()
         return self
