@@ -13,7 +13,7 @@ detection explains is in the way too (a thing the detector missed still takes ro
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -149,11 +149,8 @@ class Foreground:
         explained_px: Sequence[Polygon],
         grow_px: float,
         fill_px: float = 0.0,
-        shadow_px: float = 0.0,
     ) -> None:
         mask, _strength, scale = _FOREGROUND.foreground(image)
-        if shadow_px > 0:
-            _drop_shadow_bands(mask, _FOREGROUND.shadow_like(image), shadow_px * scale)
         # a small thing's outline with a hole (a nut, a washer) takes all the room inside it
         # (only small ones: a printed sheet's frame must not fill the table)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
@@ -198,20 +195,6 @@ class Foreground:
 
 
 _FOREGROUND = ClassicDetector()
-SHADOW_MM = 40.0  # a band of shadow-like foreground longer than any part is light, not a thing
-
-
-def _drop_shadow_bands(mask: np.ndarray, shadow_like: np.ndarray, longer_px: float) -> None:
-    """Clear from ``mask`` the connected pieces of its shadow-like pixels (the table under other
-    light: the arm's soft shadow's edge, where the background model lags) longer than
-    ``longer_px``: a part-sized piece stays (a grey part on grey paper is shadow-like too)."""
-    bands = ((mask > 0) & shadow_like).astype(np.uint8)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(bands, connectivity=8)
-    if count <= 1:
-        return
-    long = np.zeros(count, bool)
-    long[1:] = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]) > longer_px
-    mask[long[labels]] = 0
 
 
 def _grown(poly: Polygon, by: float) -> Polygon:
@@ -266,12 +249,9 @@ def look_at_table(
     mapping: PlanarMapping,
     room: RoomSettings,
     grip_z_mm: float,
-    whole: Mapping[str, float] | None = None,
 ) -> TableLook:
     """Sort out one look: ``tasks`` (the parts to pick), ``strangers`` ((id, detection, why)
-    of the detections never picked), the frame's ``image`` (None: no foreground test);
-    ``whole``: {task id: the share of its part's typical length it shows}, which says which of
-    two overlapping parts lies underneath (partly hidden) before their scores do."""
+    of the detections never picked), the frame's ``image`` (None: no foreground test)."""
     aspect = _aspect(t.detection for t in tasks)
     part_px = [rectangle_px(t.detection, aspect) for t in tasks]
     part_fp = [
@@ -286,17 +266,13 @@ def look_at_table(
         mm_per_px = math.sqrt(abs(float(np.linalg.det(mapping.jacobian(*tasks[0].pixel)))))
         explained = [*part_px, *(s.footprint_px for s in seen)]
         grow_px = room.explained_grow_mm / max(mm_per_px, 1e-6)
-        per_mm = 1.0 / max(mm_per_px, 1e-6)
-        occupied = Foreground(
-            image, mapping, explained, grow_px, FILL_MM * per_mm, SHADOW_MM * per_mm
-        )
+        occupied = Foreground(image, mapping, explained, grow_px, FILL_MM / max(mm_per_px, 1e-6))
         occupied.mm_per_px = mm_per_px
     everything = [*part_fp, *(s.footprint for s in seen)]
     scores = {t.id: t.score for t in tasks} | {s.id: s.detection.score for s in seen}
-    upper = _Upper(scores, dict(whole or {}))
     rooms = []
     for task, px, fp in zip(tasks, part_px, part_fp, strict=True):
-        rooms.append(_room(task, px, fp, everything, upper, occupied, mapping, room, grip_z_mm))
+        rooms.append(_room(task, px, fp, everything, scores, occupied, mapping, room, grip_z_mm))
     size = (0, 0) if image is None else (int(image.shape[1]), int(image.shape[0]))
     return TableLook(tuple(rooms), tuple(seen), size, occupied)
 
@@ -311,31 +287,12 @@ def _aspect(detections: object) -> float:
     return float(np.median(ratios)) if ratios else DEFAULT_ASPECT
 
 
-WHOLE_MARGIN = 0.15  # a part showing this much less of its length than another lies under it
-
-
-@dataclass(frozen=True)
-class _Upper:
-    """Which of two overlapping detections lies on top: the one that shows clearly more of its
-    part's length (the lower one is partly hidden), else the one the detector is surer of."""
-
-    scores: dict[str, float]
-    whole: dict[str, float]
-
-    def __call__(self, a: str, b: str) -> bool:
-        """Whether ``a`` lies on ``b``."""
-        wa, wb = self.whole.get(a, 1.0), self.whole.get(b, 1.0)
-        if abs(wa - wb) > WHOLE_MARGIN:
-            return wa > wb
-        return self.scores[a] > self.scores[b]
-
-
 def _room(
     task: PickTask,
     px: Polygon,
     fp: Footprint,
     everything: Sequence[Footprint],
-    upper: _Upper,
+    scores: dict[str, float],
     occupied: Foreground | None,
     mapping: PlanarMapping,
     room: RoomSettings,
@@ -350,7 +307,7 @@ def _room(
         if other.id == fp.id:
             continue
         if other.id in overlapping:
-            if upper(other.id, fp.id):
+            if scores[other.id] > scores[fp.id]:  # the upper one shows more of itself
                 kind = LeftReason.STRANGER if other.stranger else LeftReason.COVERED
                 return PartRoom(task, px, fp, kind, other.id, f"under {other.id}", overlapping)
             continue  # it lies on that one: the jaws pass above it

@@ -63,6 +63,7 @@ from sorter_gui.planning.problem import order_length
 log = logging.getLogger(__name__)
 CLEAR_MM = 1.0  # the arm this near the look pose is there
 AIMED_MM = 3.0  # a miss this near a part's centre was a grasp at that part
+MISSED_HERE = "missed here"  # what blocks a part missed where the look saw room
 
 
 class SortJob:
@@ -240,11 +241,14 @@ class SortJob:
                     recorder.note(JobEventKind.REJECTED, why)
                 if not pickable:
                     push = None if self._singulator.spent else self._singulator.plan(look)
-                    if push is None:
+                    if push is not None:
+                        self._singulator.push(push)
+                        frame, look, remaining = self._fresh_look(rounds)
+                        continue
+                    # no push: the parts missed where the look saw room are grasped again
+                    pickable = [p.task for p in look.parts if p.by == MISSED_HERE]
+                    if not pickable:
                         break  # only deferred parts, and no push frees one: a person's turn
-                    self._singulator.push(push)
-                    frame, look, remaining = self._fresh_look(rounds)
-                    continue
                 deferred = len(look.deferred)
                 planned = self._timed(
                     JobState.PLANNING,
@@ -426,6 +430,15 @@ class SortJob:
                 under[part.task.id] = upper
                 detail = f"in the way of {upper}" if mutual else f"under {upper}"
                 part = replace(part, reason=kind, by=upper, detail=detail)
+            elif part.free and aimed and tries < most and not self._singulator.spent:
+                # missed where the look saw room: something it does not show is in the way
+                # (a neighbour seen as part of another, a part it missed); a push parts them
+                part = replace(
+                    part,
+                    reason=LeftReason.BLOCKED,
+                    by=MISSED_HERE,
+                    detail="missed where it lies: in the way of something the look does not show",
+                )
             elif part.free and tries >= most:
                 part = replace(
                     part, reason=LeftReason.MISSED, detail=f"grasped {tries} times, still there"

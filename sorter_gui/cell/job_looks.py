@@ -79,16 +79,7 @@ class Looker:
         strangers += [(f"s{len(strangers) + i + 1}", d, why) for i, (d, why) in enumerate(odd)]
         tasks = self._tasks(parts, prefix)
         named = [(f"{prefix}{sid}", det, why) for sid, det, why in strangers]
-        whole = {t.id: self._whole(t.detection) for t in tasks}
-        return look_at_table(tasks, named, image, self.mapping, self.room, self.grip_z_mm, whole)
-
-    def _whole(self, det: Detection) -> float:
-        """How much of its part's typical length the detection shows (1.0: unknown)."""
-        typical = self.sizes.get(det.category)
-        if typical is None or typical[0] <= 0:
-            return 1.0
-        length, _width, _ = sides_mm(self.mapping.pixel_to_table(rectangle_px(det)))
-        return length / typical[0]
+        return look_at_table(tasks, named, image, self.mapping, self.room, self.grip_z_mm)
 
     def _sized(
         self, parts: Sequence[Detection]

@@ -101,32 +101,6 @@ class ClassicDetector(Detector):
         mask, strength = self._foreground(small)
         return mask, strength, scale
 
-    def shadow_like(self, image: np.ndarray, spread: float = 0.06) -> np.ndarray:
-        """A bool mask (at the working size) of the pixels that look like the background under
-        other light: every channel scaled by about the same factor (within ``spread`` of their
-        mean ratio), 0.5 to 1.6 times as bright as the background model. A soft shadow's edge,
-        where the model lags the light, is foreground by colour distance but such a pixel."""
-        small, _scale = self._working_image(image)
-        bg = self._background_bgr(small)
-        ratio = (small.astype(np.float32) + 1.0) / (bg + 1.0)
-        mean = ratio.mean(axis=2)
-        off = np.abs(ratio - mean[..., None]).max(axis=2) / mean
-        return (off < spread) & (mean > 0.5) & (mean < 1.6)
-
-    def _background_bgr(self, small: np.ndarray) -> np.ndarray:
-        """The background model of :meth:`_foreground` in BGR (float32, working size)."""
-        p = self.params
-        sh, sw = small.shape[:2]
-        bscale = p.background_width / sw
-        tiny = cv2.resize(
-            small,
-            (max(8, round(sw * bscale)), max(8, round(sh * bscale))),
-            interpolation=cv2.INTER_AREA,
-        )
-        largest_odd = (min(tiny.shape[:2]) - 1) | 1
-        bg = cv2.medianBlur(tiny, max(3, min(p.background_kernel | 1, largest_odd)))
-        return cv2.resize(bg, (sw, sh), interpolation=cv2.INTER_LINEAR).astype(np.float32)
-
     def _working_image(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         h, w = image.shape[:2]
         scale = min(1.0, self.params.work_width / w)

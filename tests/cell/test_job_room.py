@@ -69,3 +69,23 @@ def look_at(cell: CellParts, scores: dict[str, float]) -> dict[str, PartRoom]:
 def sim_reasons(cell: CellParts) -> dict[str, str]:
     assert cell.world is not None
     return {e["id"]: e["reason"] for e in cell.world.sim_truth()["left"]}
+
+
+def run_job(cell: CellParts) -> dict:
+    from sorter_gui.cell.job import SortJob
+    from sorter_gui.cell.job_cli import DirectArm, direct_capture
+    from sorter_gui.cell.planner_service import plan_function
+
+    cell.camera.open()
+    cell.arm.connect()
+    try:
+        return SortJob(
+            cell.job_settings(),
+            capture=direct_capture(cell.camera),
+            detect=cell.detector.detect,
+            plan_fn=plan_function(cell.config.planner),
+            arm=DirectArm(cell.arm),
+        ).run()
+    finally:
+        cell.arm.close()
+        cell.camera.close()
