@@ -270,6 +270,7 @@ class SortJob:
                     for o in picked
                     if o.status in (PickStatus.MISSED, PickStatus.FAILED)
                 ]
+                look = self._with_misses(look)  # the look came before this round's grading
                 if not remaining:
                     break
                 if deferred and deferred_rounds < self.settings.max_deferred_rounds:
@@ -408,7 +409,10 @@ class SortJob:
         self._looker.mapping = self.drift.mapping  # an accepted shift corrects every look
         image = self.drift.for_detector(frame)  # the fiducials painted over: not parts, not clutter
         detections = self.drift.off_marks(self._detect(image))
-        look = self._looker.look(detections, image, f"r{round}p")
+        return self._with_misses(self._looker.look(detections, image, f"r{round}p"))
+
+    def _with_misses(self, look: TableLook) -> TableLook:
+        """``look`` with what the grasps that missed say about the parts there."""
         if self.settings.room is None or not self._misses:
             return look
         # a part grasped at every retry where it lies now is left to a person, so the job can

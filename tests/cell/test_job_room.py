@@ -1,26 +1,40 @@
-"""The job's judgement of a grasp's room against the simulated table's own truth: the arm's
-soft shadow is light, not a thing in the way; of two overlapping parts, the one that shows less
-of its length lies underneath."""
+"""The coping job against the simulated table's own truth: it looks with the arm out of the
+camera's view, pushes a part apart where a grasp the look saw room for missed (rather than
+grasping the same place again), and counts a part's pushes where they put it."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from sorter_gui.cell.backends import CellParts, build_cell
-from sorter_gui.cell.grasp_room import LeftReason, PartRoom
+from sorter_gui.cell.grasp_room import PartRoom
+from sorter_gui.cell.grasp_room import TableLook as JobLook
+from sorter_gui.cell.job import SortJob
+from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.job_looks import Looker
+from sorter_gui.cell.job_singulate import Singulator
+from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.domain.arm import Pose
 from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.sim.hostile import TableLook
 from sorter_gui.sim.looks import LOOK_NAMES
-from sorter_gui.sim.scene import SimPart, SimScene
+from sorter_gui.sim.scene import SimPart, SimScene, make_scene
 from sorter_gui.vision.detection import Detection
 
 
-def cell_with(tmp_path: Path, scene: SimScene) -> CellParts:
-    config = sim_config(tmp_path / "jobs.sqlite")
-    config = config.model_copy(update={"sim": config.sim.model_copy(update={"fingers": True})})
+def cell_with(tmp_path: Path, scene: SimScene, **job: object) -> CellParts:
+    config = sim_config(tmp_path / "jobs.sqlite", time_scale=0.01)
+    config = config.model_copy(
+        update={
+            "sim": config.sim.model_copy(update={"fingers": True}),
+            "job": config.job.model_copy(update=job),
+        }
+    )
     cell = build_cell(config)
     assert cell.world is not None
     cell.world.load_scene(scene)
@@ -44,8 +58,8 @@ def truth_detections(cell: CellParts, scores: dict[str, float]) -> list[Detectio
     return out
 
 
-def look_at(cell: CellParts, scores: dict[str, float]) -> dict[str, PartRoom]:
-    """{sim part id: the job's room for it} from one frame."""
+def table_look(cell: CellParts, scores: dict[str, float]) -> JobLook:
+    """The job's look at one frame, the detections the camera's truth."""
     settings = cell.job_settings()
     looker = Looker(
         settings.mapping, settings.bins, settings.grip_z_mm, settings.part_names, settings.room
@@ -55,7 +69,12 @@ def look_at(cell: CellParts, scores: dict[str, float]) -> dict[str, PartRoom]:
         image = cell.camera.grab().image
     finally:
         cell.camera.close()
-    look = looker.look(truth_detections(cell, scores), image, "p")
+    return looker.look(truth_detections(cell, scores), image, "p")
+
+
+def look_at(cell: CellParts, scores: dict[str, float]) -> dict[str, PartRoom]:
+    """{sim part id: the job's room for it} from one frame."""
+    look = table_look(cell, scores)
     world = cell.world
     assert world is not None
     rooms = {}
@@ -71,21 +90,76 @@ def sim_reasons(cell: CellParts) -> dict[str, str]:
     return {e["id"]: e["reason"] for e in cell.world.sim_truth()["left"]}
 
 
-def run_job(cell: CellParts) -> dict:
-    from sorter_gui.cell.job import SortJob
-    from sorter_gui.cell.job_cli import DirectArm, direct_capture
-    from sorter_gui.cell.planner_service import plan_function
-
+def run_job(cell: CellParts, detect: Callable[[np.ndarray], list[Detection]]) -> dict[str, Any]:
     cell.camera.open()
     cell.arm.connect()
     try:
         return SortJob(
             cell.job_settings(),
             capture=direct_capture(cell.camera),
-            detect=cell.detector.detect,
+            detect=detect,
             plan_fn=plan_function(cell.config.planner),
             arm=DirectArm(cell.arm),
         ).run()
     finally:
         cell.arm.close()
         cell.camera.close()
+
+
+def test_the_job_looks_with_the_arm_and_its_shadow_out_of_the_view(tmp_path: Path) -> None:
+    # the arm left over the table (jogged there, or after a push): a look from where it is
+    # sees the arm across the parts and grasps astray
+    base = make_scene(5, 3).parts
+    where = [(230.0, 0.0, 20.0), (215.0, -30.0, 70.0), (260.0, 30.0, 120.0)]
+    parts = tuple(p.moved(x, y, a) for p, (x, y, a) in zip(base, where, strict=True))
+    scene = SimScene(1, parts, look=TableLook(background="mat", arm_shadow=0.35))
+    cell = cell_with(tmp_path, scene, look_from=(180.0, 180.0))
+    assert cell.world is not None
+    cell.world.set_tool_pose(Pose(230.0, 0.0, cell.config.arm.approach_z_mm, 0.0))
+    summary = run_job(cell, cell.detector.detect)
+    grasps = cell.world.sim_truth()["grasps"]
+    assert summary["state"] == "done" and cell.world.sim_truth()["sorted"] == 3, summary
+    assert grasps["tried"] == grasps["first_attempt_ok"] == 3 and grasps["astray"] == 0, grasps
+
+
+def nut(pid: str, x: float, y: float) -> SimPart:
+    return SimPart(pid, -1, x, y, 0.0, 7.0, 7.0, 3.0, 5, "nut")
+
+
+def test_a_part_missed_where_the_look_saw_room_is_pushed_apart_not_grasped_again(
+    tmp_path: Path,
+) -> None:
+    # a nut the look does not show (no foreground test) lies where a jaw comes down
+    part = SimPart("p000", 0, 230.0, 0.0, 0.0, 11.0, 2.4, 2.4, 7)
+    cell = cell_with(tmp_path, SimScene(2, (part, nut("s000", 230.0, 7.0))), foreground_check=False)
+    assert cell.world is not None
+    summary = run_job(cell, lambda image: truth_detections(cell, {"p000": 0.9}))
+    truth = cell.world.sim_truth()
+    tries = [e for e in cell.world.events if "p000" in e and ("missed" in e or "picked" in e)]
+    assert truth["sorted"] == 1 and truth["grasps"]["strangers_picked"] == 0, truth
+    # one miss (a jaw on the nut), one push, then the grasp: never the same place twice
+    assert len(tries) == 2 and "a jaw landed on s000" in tries[0], tries
+    assert len(summary["pushes"]) == 1, summary["pushes"]
+
+
+def test_a_push_counts_against_the_part_it_put_there_not_where_the_jaws_stopped(
+    tmp_path: Path,
+) -> None:
+    # two parts side by side: each blocks the other's grasp
+    a = SimPart("p000", 0, 230.0, 0.0, 0.0, 11.0, 2.4, 2.4, 7)
+    b = SimPart("p001", 0, 230.0, 3.0, 0.0, 11.0, 2.4, 2.4, 7)
+    cell = cell_with(tmp_path, SimScene(3, (a, b)))
+    rooms = look_at(cell, {"p000": 0.9, "p001": 0.9})
+    assert {r.reason for r in rooms.values()} == {"blocked"}
+    assert set(sim_reasons(cell).values()) == {"blocked"}
+    look = table_look(cell, {"p000": 0.9, "p001": 0.9})
+    singulator = Singulator(cell.job_settings(), None, None, None, None)  # type: ignore[arg-type]
+    # an earlier push of a neighbour: its jaws stopped beside the pair, its part went far away
+    elsewhere = {"end_mm": [232.0, -6.0], "part_at_mm": [232.0, -30.0]}
+    singulator.tried = [dict(elsewhere), dict(elsewhere)]
+    assert singulator.plan(look) is not None
+    # pushed to where each of the pair lies now, twice: a person's turn
+    singulator.tried = [
+        {"end_mm": [0.0, 0.0], "part_at_mm": [230.0, y]} for y in (0.0, 0.0, 3.0, 3.0)
+    ]
+    assert singulator.plan(look) is None
