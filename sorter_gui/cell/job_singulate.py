@@ -24,7 +24,7 @@ from sorter_gui.planning.singulation import Push, plan_push
 
 log = logging.getLogger(__name__)
 PER_PART = 2  # pushes that may put a part at one place
-PLACE_MM = 5.0  # a part this near where a push put one is that part, still blocked
+PLACE_MM = 2.5  # a part this near where a push moved one from or to is that part
 
 
 class Singulator:
@@ -60,11 +60,9 @@ class Singulator:
             if part.reason not in (LeftReason.BLOCKED, LeftReason.STRANGER):
                 continue
             here = part.task.pick[:2]
-            # a push of a neighbour ends its jaws near here too: only a part put here counts
-            if (
-                sum(1 for e in self.tried if math.dist(e["part_at_mm"], here) <= PLACE_MM)
-                >= PER_PART
-            ):
+            # a push of a neighbour ends its jaws near here too: only a part pushed from here
+            # or put here counts
+            if sum(1 for e in self.tried if _near(e, here)) >= PER_PART:
                 pushed_before += 1
                 continue  # pushed here before and still blocked: a person's turn
             others = [
@@ -141,7 +139,11 @@ class Singulator:
         t0 = time.monotonic()
         error = ""
         try:
+            here = self.arm.pose()
             self.arm.push(start, end, self.settings.approach_z_mm)
+            if self.settings.look_from is None:
+                # back where the last look was taken from: not hovering over the pushed part
+                self.arm.move_clear(here)
         except ArmLimitError as exc:
             error = str(exc)
         except ArmStopped as exc:
@@ -157,6 +159,7 @@ class Singulator:
             "start_mm": [round(v, 1) for v in push.start],
             "end_mm": [round(v, 1) for v in push.end],
             "part_at_mm": [round(v, 1) for v in push.part_at],
+            "part_from_mm": [round(v, 1) for v in push.part_from],
             "moved_mm": push.moved_mm,
             "frees": push.frees,
             "error": error or None,
@@ -165,6 +168,11 @@ class Singulator:
         text = what + (f": refused ({error})" if error else "")
         log.info("singulation %s", text)
         self.recorder.note(JobEventKind.SINGULATED, text)
+
+
+def _near(entry: dict[str, Any], here: tuple[float, ...]) -> bool:
+    """Whether a push (a :attr:`Singulator.tried` entry) moved a part from or to ``here``."""
+    return any(math.dist(entry[key], here) <= PLACE_MM for key in ("part_from_mm", "part_at_mm"))
 
 
 def _clear(occupied: Foreground, limit: float = 0.05) -> Callable[[Polygon], bool]:

@@ -36,7 +36,7 @@ LATERAL_MM = (0.0, -1.5, 1.5, -3.0, 3.0)
 class Push:
     """Slide ``part_id`` by moving the closed jaws from ``start`` to ``end`` (table mm) with
     their axis at ``axis_deg`` (along the travel); the part ends about ``moved_mm`` further,
-    its centre at ``part_at``."""
+    its centre from ``part_from`` to ``part_at``."""
 
     part_id: str
     start: tuple[float, float]
@@ -46,6 +46,7 @@ class Push:
     frees: bool
     room_mm: float
     part_at: tuple[float, float] = (0.0, 0.0)  # where the part's centre should end (mm)
+    part_from: tuple[float, float] = (0.0, 0.0)  # where it is now
 
 
 def swept(jaws: JawGeometry, start: np.ndarray, end: np.ndarray, axis_deg: float) -> Polygon:
@@ -109,8 +110,7 @@ def plan_push(
             if reachable is not None and not reachable(s, e, angle):
                 continue
             freed = frees(moved) if frees is not None else True
-            at = moved.centre
-            push = Push(target.id, s, e, angle, travel, freed, room, at)
+            push = Push(target.id, s, e, angle, travel, freed, room, moved.centre, target.centre)
             key = (freed, -travel, room)
             if best is None or key > best[0]:
                 best = (key, push)

@@ -155,11 +155,18 @@ def test_a_push_counts_against_the_part_it_put_there_not_where_the_jaws_stopped(
     look = table_look(cell, {"p000": 0.9, "p001": 0.9})
     singulator = Singulator(cell.job_settings(), None, None, None, None)  # type: ignore[arg-type]
     # an earlier push of a neighbour: its jaws stopped beside the pair, its part went far away
-    elsewhere = {"end_mm": [232.0, -6.0], "part_at_mm": [232.0, -30.0]}
+    elsewhere = {
+        "end_mm": [232.0, -6.0],
+        "part_at_mm": [232.0, -30.0],
+        "part_from_mm": [232.0, -20.0],
+    }
     singulator.tried = [dict(elsewhere), dict(elsewhere)]
     assert singulator.plan(look) is not None
-    # pushed to where each of the pair lies now, twice: a person's turn
-    singulator.tried = [
-        {"end_mm": [0.0, 0.0], "part_at_mm": [230.0, y]} for y in (0.0, 0.0, 3.0, 3.0)
-    ]
+    # one of the pair pushed from where it lies twice (it did not move), the other pushed to
+    # where it lies twice: a person's turn
+    stuck = {"end_mm": [0.0, 0.0], "part_at_mm": [230.0, -10.0], "part_from_mm": [230.0, 0.0]}
+    put = {"end_mm": [0.0, 0.0], "part_at_mm": [230.0, 3.0], "part_from_mm": [230.0, 13.0]}
+    singulator.tried = [dict(stuck), dict(stuck), dict(put)]
+    assert singulator.plan(look) is not None  # the other is pushed once only
+    singulator.tried.append(dict(put))
     assert singulator.plan(look) is None
