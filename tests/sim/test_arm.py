@@ -102,6 +102,14 @@ def test_limits_are_refused_before_any_motion() -> None:
     with pytest.raises(ArmLimitError):
         arm.pick_and_place(Pose(220.0, 10.0, -50.0, 0.0), Pose(400.0, 0.0, -20.0))
     assert arm.pose() == start and arm.moves == 0
+    # out of the camera's way: a target beyond reach never starts, one in reach is reached
+    # with its rotation fitted to the wrist
+    with pytest.raises(ArmLimitError):
+        arm.move_clear(Pose(400.0, 0.0, -20.0))
+    assert arm.pose() == start and arm.moves == 0
+    arm.move_clear(Pose(180.0, 180.0, -20.0, 170.0))
+    here = arm.pose()
+    assert (here.x, here.y, here.z) == (180.0, 180.0, -20.0) and abs(here.r - -10.0) < 1e-9
 
 
 def test_jump_travel_takes_the_configured_time(monkeypatch: pytest.MonkeyPatch) -> None:
