@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
-from sorter_gui.cell.grasp_room import LeftReason, TableLook
+from sorter_gui.cell.grasp_room import MISSED_HERE, LeftReason, TableLook
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_drift import DriftGuard
 from sorter_gui.cell.job_events import JobEvents, PickOutcome, PlannedRound, subscribe
@@ -63,7 +63,6 @@ from sorter_gui.planning.problem import order_length
 log = logging.getLogger(__name__)
 CLEAR_MM = 1.0  # the arm this near the look pose is there
 AIMED_MM = 3.0  # a miss this near a part's centre was a grasp at that part
-MISSED_HERE = "missed here"  # what blocks a part missed where the look saw room
 
 
 class SortJob:
@@ -249,7 +248,8 @@ class SortJob:
                     pickable = [p.task for p in look.parts if p.by == MISSED_HERE]
                     if not pickable:
                         break  # only deferred parts, and no push frees one: a person's turn
-                deferred = len(look.deferred)
+                # parts waiting for their neighbours (a missed one waits for a push: a retry)
+                deferred = sum(1 for p in look.deferred if p.by != MISSED_HERE)
                 planned = self._timed(
                     JobState.PLANNING,
                     lambda r=rounds, t=pickable, h=here: self._plan_round(r, t, h),
@@ -434,9 +434,10 @@ class SortJob:
                 under[part.task.id] = upper
                 detail = f"in the way of {upper}" if mutual else f"under {upper}"
                 part = replace(part, reason=kind, by=upper, detail=detail)
-            elif part.free and aimed and tries < most and not self._singulator.spent:
+            elif part.free and aimed and tries < most and self._may_push(part.task.pick[:2]):
                 # missed where the look saw room: something it does not show is in the way
                 # (a neighbour seen as part of another, a part it missed); a push parts them
+                # (once: missed again after it, it is grasped again)
                 part = replace(
                     part,
                     reason=LeftReason.BLOCKED,
@@ -449,6 +450,9 @@ class SortJob:
                 )
             parts.append(part)
         return replace(look, parts=tuple(parts))
+
+    def _may_push(self, here: tuple[float, ...]) -> bool:
+        return not self._singulator.spent and not self._singulator.pushed(here)
 
     def _plan_round(
         self, round: int, tasks: Sequence[PickTask], here: tuple[float, float]

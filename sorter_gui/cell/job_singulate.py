@@ -48,6 +48,10 @@ class Singulator:
     def spent(self) -> bool:
         return self.pushes >= self.settings.max_pushes
 
+    def pushed(self, here: tuple[float, ...]) -> int:
+        """How many pushes moved a part from or to ``here`` (table mm)."""
+        return sum(1 for e in self.tried if _near(e, here))
+
     def plan(self, look: TableLook) -> Push | None:
         """The best push of one of the look's blocked parts (one that frees it first)."""
         room = self.settings.room
@@ -62,7 +66,7 @@ class Singulator:
             here = part.task.pick[:2]
             # a push of a neighbour ends its jaws near here too: only a part pushed from here
             # or put here counts
-            if sum(1 for e in self.tried if _near(e, here)) >= PER_PART:
+            if self.pushed(here) >= PER_PART:
                 pushed_before += 1
                 continue  # pushed here before and still blocked: a person's turn
             others = [

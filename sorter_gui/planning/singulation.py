@@ -66,6 +66,13 @@ def gap_mm(pa: Polygon, pb: Polygon) -> float:
     return max(0.0, separation_mm(pa, pb))
 
 
+def _near(footprint: Footprint, centre: np.ndarray, reach: float) -> bool:
+    radius = float(
+        np.max(np.linalg.norm(footprint.corners - footprint.corners.mean(axis=0), axis=1))
+    )
+    return float(np.linalg.norm(footprint.corners.mean(axis=0) - centre)) <= reach + radius
+
+
 def plan_push(
     target: Footprint,
     others: Sequence[Footprint],
@@ -84,6 +91,10 @@ def plan_push(
     ``clear(area)``: whether nothing unseen lies in an area (the jaws' path, the new place)."""
     centre = target.corners.mean(axis=0)
     depth = jaws.width_mm  # the closed jaws' extent along their axis, the travel
+    # only what the jaws' sweep or the part's new place can come near (the tests are costly)
+    size = float(np.max(np.linalg.norm(target.corners - centre, axis=1)))
+    reach = size + depth + START_GAP_MM + max(travels_mm, default=0.0) + max(LATERAL_MM) + 2.0
+    others = [o for o in others if _near(o, centre, reach + margin_mm)]
     best: tuple[tuple[bool, float, float], Push] | None = None
     for k, side in itertools.product(range(round(360.0 / step_deg)), LATERAL_MM):
         angle = k * step_deg
@@ -109,6 +120,8 @@ def plan_push(
             s, e = (float(start[0]), float(start[1])), (float(end[0]), float(end[1]))
             if reachable is not None and not reachable(s, e, angle):
                 continue
+            if best is not None and (True, -travel, room) <= best[0]:
+                continue  # freeing the part or not, it would not beat the best one
             freed = frees(moved) if frees is not None else True
             push = Push(target.id, s, e, angle, travel, freed, room, moved.centre, target.centre)
             key = (freed, -travel, room)
