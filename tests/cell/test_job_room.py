@@ -170,3 +170,19 @@ def test_a_push_counts_against_the_part_it_put_there_not_where_the_jaws_stopped(
     assert singulator.plan(look) is not None  # the other is pushed once only
     singulator.tried.append(dict(put))
     assert singulator.plan(look) is None
+
+
+def test_a_miss_never_leaves_two_overlapping_parts_each_under_the_other(tmp_path: Path) -> None:
+    # the job takes p001 to lie under p000 (the detector is surer of p000); a grasp at p000
+    # then misses: p000 may be the lower one, but not while p001 is taken to lie under it
+    upper = SimPart("p000", 0, 230.0, 0.0, 0.0, 11.0, 2.4, 2.4, 7)
+    lower = SimPart("p001", 0, 233.0, 0.8, 12.0, 11.0, 2.4, 2.4, 7)
+    cell = cell_with(tmp_path, SimScene(4, (upper, lower), on=(("p000", "p001"),)))
+    look = table_look(cell, {"p000": 0.9, "p001": 0.7})
+    first, second = sorted(look.parts, key=lambda p: p.task.pick[0])
+    assert first.free and second.reason == "covered" and second.by == first.task.id
+    job = SortJob(cell.job_settings(), None, None, None, DirectArm(cell.arm))  # type: ignore[arg-type]
+    job._misses = [first.task.pick[:2]]
+    after = {p.task.id: p for p in job._with_misses(look).parts}
+    assert after[second.task.id].reason == "covered"
+    assert after[first.task.id].reason == "blocked" and after[first.task.id].by == second.task.id
