@@ -51,9 +51,6 @@ class LeftReason:
     MISSED = "missed"  # grasped at, every retry, and still there
 
 
-MISSED_HERE = "missed here"  # what "blocks" a part a grasp missed where the look saw room
-
-
 @dataclass(frozen=True)
 class Stranger:
     """A detection the job never picks: below the operating score or not a part it sorts."""

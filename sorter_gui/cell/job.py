@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
-from sorter_gui.cell.grasp_room import MISSED_HERE, LeftReason, TableLook
+from sorter_gui.cell.grasp_room import LeftReason, TableLook
 from sorter_gui.cell.job_control import JobControl
 from sorter_gui.cell.job_drift import DriftGuard
 from sorter_gui.cell.job_events import JobEvents, PickOutcome, PlannedRound, subscribe
@@ -240,16 +240,12 @@ class SortJob:
                     recorder.note(JobEventKind.REJECTED, why)
                 if not pickable:
                     push = None if self._singulator.spent else self._singulator.plan(look)
-                    if push is not None:
-                        self._singulator.push(push)
-                        frame, look, remaining = self._fresh_look(rounds)
-                        continue
-                    # no push: the parts missed where the look saw room are grasped again
-                    pickable = [p.task for p in look.parts if p.by == MISSED_HERE]
-                    if not pickable:
+                    if push is None:
                         break  # only deferred parts, and no push frees one: a person's turn
-                # parts waiting for their neighbours (a missed one waits for a push: a retry)
-                deferred = sum(1 for p in look.deferred if p.by != MISSED_HERE)
+                    self._singulator.push(push)
+                    frame, look, remaining = self._fresh_look(rounds)
+                    continue
+                deferred = len(look.deferred)
                 planned = self._timed(
                     JobState.PLANNING,
                     lambda r=rounds, t=pickable, h=here: self._plan_round(r, t, h),
@@ -434,25 +430,12 @@ class SortJob:
                 under[part.task.id] = upper
                 detail = f"in the way of {upper}" if mutual else f"under {upper}"
                 part = replace(part, reason=kind, by=upper, detail=detail)
-            elif part.free and aimed and tries < most and self._may_push(part.task.pick[:2]):
-                # missed where the look saw room: something it does not show is in the way
-                # (a neighbour seen as part of another, a part it missed); a push parts them
-                # (once: missed again after it, it is grasped again)
-                part = replace(
-                    part,
-                    reason=LeftReason.BLOCKED,
-                    by=MISSED_HERE,
-                    detail="missed where it lies: in the way of something the look does not show",
-                )
             elif part.free and tries >= most:
                 part = replace(
                     part, reason=LeftReason.MISSED, detail=f"grasped {tries} times, still there"
                 )
             parts.append(part)
         return replace(look, parts=tuple(parts))
-
-    def _may_push(self, here: tuple[float, ...]) -> bool:
-        return not self._singulator.spent and not self._singulator.pushed(here)
 
     def _plan_round(
         self, round: int, tasks: Sequence[PickTask], here: tuple[float, float]

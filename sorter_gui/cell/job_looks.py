@@ -12,7 +12,6 @@ import numpy as np
 
 from sorter_gui.calibration.mapping import PlanarMapping
 from sorter_gui.cell.grasp_room import (
-    MISSED_HERE,
     LeftReason,
     PartRoom,
     RoomSettings,
@@ -140,12 +139,10 @@ def stranger_entry(stranger: Stranger) -> dict[str, Any]:
 def left_entry(room: PartRoom, reason: str | None = None) -> dict[str, Any]:
     """One part left on the table: what, where, why (``reason`` overrides the look's)."""
     t = room.task
-    # waiting for a push when the job ended: a part a grasp missed
-    own = LeftReason.MISSED if room.by == MISSED_HERE else room.reason
     return {
         "id": t.id,
         "part": t.category_name,
-        "reason": reason or own or LeftReason.MISSED,
+        "reason": reason or room.reason or LeftReason.MISSED,
         "by": room.by,
         "detail": room.detail if reason is None else "",
         "x_mm": round(t.pick[0], 1),

@@ -1,6 +1,6 @@
 """The coping job against the simulated table's own truth: it looks with the arm out of the
-camera's view, pushes a part apart where a grasp the look saw room for missed (rather than
-grasping the same place again), and counts a part's pushes where they put it."""
+camera's view, counts a part's pushes where they moved it from or to, and a miss never leaves
+two overlapping parts each taken to lie under the other."""
 
 from __future__ import annotations
 
@@ -120,26 +120,6 @@ def test_the_job_looks_with_the_arm_and_its_shadow_out_of_the_view(tmp_path: Pat
     grasps = cell.world.sim_truth()["grasps"]
     assert summary["state"] == "done" and cell.world.sim_truth()["sorted"] == 3, summary
     assert grasps["tried"] == grasps["first_attempt_ok"] == 3 and grasps["astray"] == 0, grasps
-
-
-def nut(pid: str, x: float, y: float) -> SimPart:
-    return SimPart(pid, -1, x, y, 0.0, 7.0, 7.0, 3.0, 5, "nut")
-
-
-def test_a_part_missed_where_the_look_saw_room_is_pushed_apart_not_grasped_again(
-    tmp_path: Path,
-) -> None:
-    # a nut the look does not show (no foreground test) lies where a jaw comes down
-    part = SimPart("p000", 0, 230.0, 0.0, 0.0, 11.0, 2.4, 2.4, 7)
-    cell = cell_with(tmp_path, SimScene(2, (part, nut("s000", 230.0, 7.0))), foreground_check=False)
-    assert cell.world is not None
-    summary = run_job(cell, lambda image: truth_detections(cell, {"p000": 0.9}))
-    truth = cell.world.sim_truth()
-    tries = [e for e in cell.world.events if "p000" in e and ("missed" in e or "picked" in e)]
-    assert truth["sorted"] == 1 and truth["grasps"]["strangers_picked"] == 0, truth
-    # one miss (a jaw on the nut), one push, then the grasp: never the same place twice
-    assert len(tries) == 2 and "a jaw landed on s000" in tries[0], tries
-    assert len(summary["pushes"]) == 1, summary["pushes"]
 
 
 def test_a_push_counts_against_the_part_it_put_there_not_where_the_jaws_stopped(
