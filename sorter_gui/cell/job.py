@@ -54,13 +54,15 @@ from sorter_gui.cell.job_tally import JobTally, settled_counts, status_counts
 from sorter_gui.cell.record_types import PickRecord
 from sorter_gui.cell.records import JobRecords
 from sorter_gui.cell.tasks import PickTask
-from sorter_gui.domain.arm import ArmError
+from sorter_gui.domain.arm import ArmError, ArmStopped, Pose
 from sorter_gui.domain.states import JobEventKind, JobState, PickStatus, RoundKind
 from sorter_gui.hardware.camera import CameraError, Frame
 from sorter_gui.planning import PlanItem, PlanProblem
 from sorter_gui.planning.problem import order_length
 
 log = logging.getLogger(__name__)
+CLEAR_MM = 1.0  # the arm this near the look pose is there
+AIMED_MM = 3.0  # a miss this near a part's centre was a grasp at that part
 
 
 class SortJob:
@@ -84,10 +86,11 @@ class SortJob:
         if resume is not None and records is None:
             raise ValueError("resuming a job needs its records")
         self.settings = settings
+        self._arm = arm
+        capture = self._clear_view(capture)
         self._capture = capture
         self._detect = detect
         self._plan = plan_fn
-        self._arm = arm
         self.events = JobEvents()
         if listener is not None:
             subscribe(self.events, listener)
@@ -263,6 +266,7 @@ class SortJob:
                     for o in picked
                     if o.status in (PickStatus.MISSED, PickStatus.FAILED)
                 ]
+                look = self._with_misses(look)  # the look came before this round's grading
                 if not remaining:
                     break
                 if deferred and deferred_rounds < self.settings.max_deferred_rounds:
@@ -357,6 +361,31 @@ class SortJob:
             self.events.needs_operator.emit(frame, tuple(left))
         self.control.set_state(JobState.NEEDS_OPERATOR, reason)
 
+    def _clear_view(self, capture: Capture) -> Capture:
+        """``capture`` with the arm first moved to ``settings.look_from`` (at approach height)
+        when it is elsewhere: the arm and its shadow out of the frame the job looks at."""
+        look_from = self.settings.look_from
+        if look_from is None:
+            return capture
+
+        def clear_then_capture(after: float) -> Frame:
+            here = self._arm.pose()
+            z = self.settings.approach_z_mm
+            if math.dist((here.x, here.y, here.z), (*look_from, z)) > CLEAR_MM:
+                t0 = time.monotonic()
+                try:
+                    self._arm.move_clear(Pose(look_from[0], look_from[1], z, here.r))
+                except ArmStopped as exc:
+                    if not self.control.stopping:
+                        self.control.external_stop = str(exc)
+                    raise JobCancelled from None
+                finally:
+                    self.tally.arm_seconds += time.monotonic() - t0
+                after = max(after, time.monotonic())  # a frame taken once the arm is there
+            return capture(after)
+
+        return clear_then_capture
+
     def _capture_frame(self, after: float) -> Frame:
         return self.control.wait_out(
             lambda: self._capture(after),
@@ -376,19 +405,31 @@ class SortJob:
         self._looker.mapping = self.drift.mapping  # an accepted shift corrects every look
         image = self.drift.for_detector(frame)  # the fiducials painted over: not parts, not clutter
         detections = self.drift.off_marks(self._detect(image))
-        look = self._looker.look(detections, image, f"r{round}p")
+        return self._with_misses(self._looker.look(detections, image, f"r{round}p"))
+
+    def _with_misses(self, look: TableLook) -> TableLook:
+        """``look`` with what the grasps that missed say about the parts there."""
         if self.settings.room is None or not self._misses:
             return look
         # a part grasped at every retry where it lies now is left to a person, so the job can
         # turn to the blocked ones (and an empty jaw never keeps a round going)
         radius, most = self.settings.match_radius_mm, self.settings.max_retries + 1
         parts = []
+        under: dict[str, str] = {}  # part id -> the part taken to lie on it
+        covers = {p.task.id: p.by for p in look.parts if p.reason == LeftReason.COVERED}
         for part in look.parts:
             tries = sum(1 for m in self._misses if math.dist(m, part.task.pick[:2]) <= radius)
-            if part.free and tries and part.overlaps:
-                # missed where it overlaps another: it was the one underneath after all
-                upper = part.overlaps[0]
-                part = replace(part, reason=LeftReason.COVERED, by=upper, detail=f"under {upper}")
+            aimed = any(math.dist(m, part.task.pick[:2]) <= AIMED_MM for m in self._misses)
+            upper = part.overlaps[0] if part.overlaps else ""
+            if part.free and aimed and upper:
+                # missed where it overlaps another: it was the one underneath after all; or,
+                # where that one is taken to lie under this one, the two are only in each
+                # other's way (a push may part them)
+                mutual = under.get(upper) == part.task.id or covers.get(upper) == part.task.id
+                kind = LeftReason.BLOCKED if mutual else LeftReason.COVERED
+                under[part.task.id] = upper
+                detail = f"in the way of {upper}" if mutual else f"under {upper}"
+                part = replace(part, reason=kind, by=upper, detail=detail)
             elif part.free and tries >= most:
                 part = replace(
                     part, reason=LeftReason.MISSED, detail=f"grasped {tries} times, still there"

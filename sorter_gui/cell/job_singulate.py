@@ -23,7 +23,8 @@ from sorter_gui.planning.grasp_clearance import Footprint, Polygon, lies_on
 from sorter_gui.planning.singulation import Push, plan_push
 
 log = logging.getLogger(__name__)
-PER_PART = 2  # pushes that may end near one place
+PER_PART = 2  # pushes that may put a part at one place
+PLACE_MM = 2.5  # a part this near where a push moved one from or to is that part
 
 
 class Singulator:
@@ -47,6 +48,10 @@ class Singulator:
     def spent(self) -> bool:
         return self.pushes >= self.settings.max_pushes
 
+    def pushed(self, here: tuple[float, ...]) -> int:
+        """How many pushes moved a part from or to ``here`` (table mm)."""
+        return sum(1 for e in self.tried if _near(e, here))
+
     def plan(self, look: TableLook) -> Push | None:
         """The best push of one of the look's blocked parts (one that frees it first)."""
         room = self.settings.room
@@ -54,13 +59,16 @@ class Singulator:
             return None
         everything = look.footprints()
         best: Push | None = None
+        pushed_before = no_push = 0
         for part in look.deferred:
             if part.reason not in (LeftReason.BLOCKED, LeftReason.STRANGER):
                 continue
             here = part.task.pick[:2]
-            radius = self.settings.match_radius_mm
-            if sum(1 for e in self.tried if math.dist(e["end_mm"], here) <= radius) >= PER_PART:
-                continue  # pushed there before and still blocked: a person's turn
+            # a push of a neighbour ends its jaws near here too: only a part pushed from here
+            # or put here counts
+            if self.pushed(here) >= PER_PART:
+                pushed_before += 1
+                continue  # pushed here before and still blocked: a person's turn
             others = [
                 f for f in everything if f.id != part.task.id and not lies_on(part.footprint, f)
             ]
@@ -73,8 +81,15 @@ class Singulator:
                 inside=lambda moved, size=look.image_size: self._in_view(moved, size),
                 clear=None if look.occupied is None else _clear(look.occupied),
             )
+            no_push += push is None
             if push is not None and (best is None or _rank(push) > _rank(best)):
                 best = push
+        if best is None:
+            log.info(
+                "no singulation push: %d part(s) pushed twice already, %d with no free push",
+                pushed_before,
+                no_push,
+            )
         return best
 
     def _frees(self, part: PartRoom, moved: Footprint, others: list[Footprint]) -> bool:
@@ -128,7 +143,11 @@ class Singulator:
         t0 = time.monotonic()
         error = ""
         try:
+            here = self.arm.pose()
             self.arm.push(start, end, self.settings.approach_z_mm)
+            if self.settings.look_from is None:
+                # back where the last look was taken from: not hovering over the pushed part
+                self.arm.move_clear(here)
         except ArmLimitError as exc:
             error = str(exc)
         except ArmStopped as exc:
@@ -143,6 +162,8 @@ class Singulator:
             "part": push.part_id,
             "start_mm": [round(v, 1) for v in push.start],
             "end_mm": [round(v, 1) for v in push.end],
+            "part_at_mm": [round(v, 1) for v in push.part_at],
+            "part_from_mm": [round(v, 1) for v in push.part_from],
             "moved_mm": push.moved_mm,
             "frees": push.frees,
             "error": error or None,
@@ -151,6 +172,11 @@ class Singulator:
         text = what + (f": refused ({error})" if error else "")
         log.info("singulation %s", text)
         self.recorder.note(JobEventKind.SINGULATED, text)
+
+
+def _near(entry: dict[str, Any], here: tuple[float, ...]) -> bool:
+    """Whether a push (a :attr:`Singulator.tried` entry) moved a part from or to ``here``."""
+    return any(math.dist(entry[key], here) <= PLACE_MM for key in ("part_from_mm", "part_at_mm"))
 
 
 def _clear(occupied: Foreground, limit: float = 0.05) -> Callable[[Polygon], bool]:
