@@ -84,9 +84,10 @@ class SimConfig(StrictModel):
         "any", description="any: parts at any angle, as on a real table; paper: near 0/45/90/135"
     )
     table: Literal["apart", "hostile"] = Field(
-        "apart",
-        description="apart: parts 4 mm apart on one mat under one light (today's); hostile: "
-        "touching parts, heaps, strangers, drifting light (each feature's key below overrides)",
+        "hostile",
+        description="hostile (the default): touching parts, heaps, strangers, drifting light, "
+        "jaws that take room (each feature's key below overrides); apart: the kind table, parts "
+        "4 mm apart on one mat under one light",
     )
     scene: Path | None = Field(
         None, description="a table saved by python -m sorter_gui.sim table --save-scene"

@@ -1,7 +1,7 @@
 """Render the simulated table or a synthetic sample to an image file, to look at.
 
-python -m sorter_gui.sim table --seed 3 --parts 12 --out table.png [--marker] [--tool X Y]
-python -m sorter_gui.sim table --table hostile --seed 3 --parts 24 --save-scene t.json [--out t.png]
+python -m sorter_gui.sim table --seed 3 --parts 24 --save-scene t.json [--out t.png]
+python -m sorter_gui.sim table --table apart --seed 3 --parts 12 --out table.png [--marker] [--tool X Y]
 python -m sorter_gui.sim table --scene t.json --out t.png
 python -m sorter_gui.sim synth --seed 3 --out sample.png [--labels]
 
@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     table.add_argument(
         "--table",
         choices=("apart", "hostile"),
-        default="apart",
-        help="apart: parts 4 mm apart (default); hostile: touching, heaps, strangers, light",
+        default="hostile",
+        help="hostile (default): touching, heaps, strangers, light; apart: parts 4 mm apart",
     )
     table.add_argument("--strangers", type=int, default=None, help="hostile: how many strangers")
     table.add_argument("--heaps", type=int, default=None, help="hostile: parts lying on another")

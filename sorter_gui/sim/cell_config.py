@@ -5,6 +5,7 @@ No Qt here, and nothing of :mod:`sorter_gui.cell`."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from sorter_gui.config import (
     AppConfig,
@@ -25,12 +26,20 @@ def sim_config(
     seed: int = 0,
     width: int | None = None,
     height: int | None = None,
+    table: Literal["apart", "hostile"] | None = None,
 ) -> AppConfig:
+    """A fast simulated cell with the classical detector; ``table`` unset: ``[sim]``'s default
+    (the hostile table), ``"apart"``: the kind one."""
+    sim = (
+        SimConfig(seed=seed, parts=parts)
+        if table is None
+        else SimConfig(seed=seed, parts=parts, table=table)
+    )
     return AppConfig(
         camera=CameraConfig(backend="sim", fps=fps, width=width, height=height),
         arm=ArmConfig(backend="sim", time_scale=time_scale),
         detector=DetectorConfig(kind="classic"),
-        sim=SimConfig(seed=seed, parts=parts),
+        sim=sim,
         job=JobConfig(records=records),
     )
 
