@@ -7,12 +7,13 @@ module's own folder for ``camera_fixtures`` and ``dobot_fixtures``.
 
 from __future__ import annotations
 
+import math
 import sqlite3
 import sys
 import threading
 import time
 import types
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -153,3 +154,14 @@ def records_locked(path: Path) -> Iterator[sqlite3.Connection]:
     finally:
         conn.execute("ROLLBACK")
         conn.close()
+
+
+def unlisted_parts(world: Any, left: Sequence[dict[str, Any]]) -> list[Any]:
+    """The catalogue parts still on the simulated table (``world``) that no entry of a job's
+    parts left (``summary["left"]``) lies on: within a part's length of its centre."""
+    return [
+        part
+        for part in world.parts
+        if not world.is_stranger(part)
+        and not any(math.dist(part.center, (e["x_mm"], e["y_mm"])) < part.length_mm for e in left)
+    ]

@@ -1,7 +1,7 @@
 """Render the simulated table or a synthetic sample to an image file, to look at.
 
 python -m sorter_gui.sim table --seed 3 --parts 24 --save-scene t.json [--out t.png]
-python -m sorter_gui.sim table --table apart --seed 3 --parts 12 --out table.png [--marker] [--tool X Y]
+python -m sorter_gui.sim table --table apart --seed 3 --parts 12 --out t.png [--marker] [--tool X Y]
 python -m sorter_gui.sim table --scene t.json --out t.png
 python -m sorter_gui.sim synth --seed 3 --out sample.png [--labels]
 

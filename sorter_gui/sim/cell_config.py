@@ -16,6 +16,7 @@ from sorter_gui.config import (
     SimConfig,
 )
 from sorter_gui.domain.arm import MoveMode, Pose
+from sorter_gui.sim.hostile import settings_from_config
 
 
 def sim_config(
@@ -57,6 +58,8 @@ def pick_seconds(arm: object, config: AppConfig) -> float:
 
 def job_budget_s(arm: object, config: AppConfig, parts: int, slack_s: float = 20.0) -> float:
     """How long a whole job may take: every part picked once per allowed round, plus slack for
-    detection and planning on a loaded machine."""
+    detection and planning on a loaded machine; on a table whose jaws take room (the hostile
+    one), also every singulation push the job may make (each no longer than a pick)."""
     rounds = 1 + config.job.max_retries
-    return parts * rounds * pick_seconds(arm, config) + slack_s
+    pushes = config.job.singulation_pushes if settings_from_config(config.sim).fingers else 0
+    return (parts * rounds + pushes) * pick_seconds(arm, config) + slack_s

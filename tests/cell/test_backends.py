@@ -136,9 +136,13 @@ def test_a_configured_calibration_file_that_is_missing_is_an_error(config, tmp_p
         build_cell(cfg)
 
 
-def test_sim_parts_that_cannot_be_placed_are_a_config_error(config):
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [("hostile", "make_hostile_scene: no room for stranger"), ("apart", "could not place 200")],
+)
+def test_sim_parts_that_cannot_be_placed_are_a_config_error(config, message):
     cfg = config.model_copy(update={"sim": config.sim.model_copy(update={"parts": 200})})
-    with pytest.raises(ConfigError, match=r"sim\.parts = 200: .*could not place 200 parts"):
+    with pytest.raises(ConfigError, match=rf"sim\.parts = 200: .*{message}"):
         build_cell(cfg)
 
 

@@ -60,6 +60,8 @@ time_scale = 0.05
 [sim]
 seed = {seed}
 parts = {parts}
+# the kind table: every case ends with the table clear and one part in the reject bin
+table = "apart"
 
 [job]
 max_retries = 0

@@ -151,7 +151,9 @@ def test_without_parts_the_cell_sorts_its_models_parts(tmp_path: Path) -> None:
     cell = build_cell(load_app_config(path))
     assert cell.catalogue.names == ("led", "resistor")
     assert cell.bins == {"led": (60.0, 160.0, -20.0), "resistor": (115.0, 160.0, -20.0)}
-    assert {p.category_name for p in cell.world.parts} <= {"led", "resistor"}
+    placed = {p.category_name for p in cell.world.parts if p.id.startswith("p")}
+    strangers = {p.category_name for p in cell.world.parts if p.id.startswith("s")}
+    assert placed and placed <= {"led", "resistor"} and not strangers & {"led", "resistor"}
 
 
 def test_saved_parts_reach_the_running_cell(tmp_path: Path, qapp) -> None:

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from sorter_gui.cell.backends import build_cell, fiducial_mask
 from sorter_gui.cell.detector_service import detect_off_marks
 from sorter_gui.sim.cell_config import sim_config
 
 
-def test_the_fiducials_are_kept_out_of_detection(tmp_path):
-    parts = build_cell(sim_config(tmp_path / "jobs.sqlite", parts=4, seed=0))
+@pytest.mark.parametrize("table", ["hostile", "apart"])
+def test_the_fiducials_are_kept_out_of_detection(tmp_path, table):
+    parts = build_cell(sim_config(tmp_path / "jobs.sqlite", parts=4, seed=0, table=table))
     mask = fiducial_mask(parts)
     assert mask is not None and len(mask.fiducials_mm) >= 4
     parts.camera.open()
@@ -28,4 +31,5 @@ def test_the_fiducials_are_kept_out_of_detection(tmp_path):
     assert on_a_mark(raw)  # the classical detector takes the printed marks for parts
     kept = detect_off_marks(parts.detector, image, mask)
     assert not on_a_mark(kept)
-    assert len(kept) == 4  # every part on the table, and nothing else
+    if table == "apart":  # the hostile table's strangers are seen too (the job's obstacles)
+        assert len(kept) == 4  # every part on the table, and nothing else

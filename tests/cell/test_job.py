@@ -7,6 +7,7 @@ import threading
 from dataclasses import replace
 
 import pytest
+from support import unlisted_parts
 
 from sorter_gui.cell.job import JobState, PickOutcome, PlannedRound, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
@@ -67,6 +68,30 @@ def cell(parts):
     parts.camera.close()
 
 
+def test_a_job_on_the_hostile_table_sorts_or_lists_each_part_and_bins_no_stranger(cell, config):
+    """The simulated cell's default table (touching parts, heaps, strangers, drifting light,
+    jaws that take room): the job ends done or ``needs operator``; no stranger and no part in a
+    wrong bin, no grasp at a covered part, and every catalogue part the sim still has on the
+    table listed among the parts left, where it lies."""
+    world = cell.world
+    assert config.sim.table == "hostile" and world.jaws is not None and world.lies_on()
+    assert sum(world.is_stranger(p) for p in world.parts) == 3
+    records = JobRecords(config.job.records)
+    summary = make_job(cell, Recorder(), records=records).run()
+    truth = world.sim_truth()
+    assert summary["state"] in ("done", "needs operator"), summary
+    assert truth["strangers_binned"] == 0 and truth["wrong_bin"] == 0, truth
+    assert truth["grasps"]["on_covered"] == 0 and truth["grasps"]["strangers_picked"] == 0
+    assert truth["sorted"] == sum(world.bin_counts.values()) > 0
+    assert unlisted_parts(world, summary.get("left", [])) == [], summary.get("left")
+    if summary["state"] == "done":
+        assert truth["sorted"] == truth["catalogue_parts"]
+    assert records.job(summary["job_id"])["state"] == summary["state"]
+    done = [p for p in records.picks(summary["job_id"]) if p.status == "done"]
+    assert len(done) == summary["picks"]["done"]
+
+
+@pytest.mark.parametrize("table", ["apart"])  # the kind table: every part done at the first go
 def test_job_empties_the_table_and_records_it(cell, config):
     n = len(cell.world.parts)
     assert n == config.sim.parts
@@ -127,6 +152,7 @@ class SkipFirst(DirectArm):
         super().pick_and_place(pick, drop, params)
 
 
+@pytest.mark.parametrize("table", ["apart"])  # the kind table: only the skipped part misses
 def test_a_missed_part_is_retried(cell):
     arm = SkipFirst(cell.arm, cell.world)
     summary = make_job(cell, Recorder(), arm=arm).run()

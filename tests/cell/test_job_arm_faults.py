@@ -6,11 +6,19 @@ from __future__ import annotations
 
 import threading
 
+import pytest
+
 from sorter_gui.cell.job import JobState, SortJob
 from sorter_gui.cell.job_cli import DirectArm, direct_capture
 from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.domain.arm import GripperState
 from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
+
+
+@pytest.fixture
+def table() -> str:
+    """The kind table: each test ends with the job clearing the table after the fault."""
+    return "apart"
 
 
 class Watcher:

@@ -28,7 +28,9 @@ def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 
 def test_json_summary_on_the_simulated_cell(tmp_path: Path):
     config = tmp_path / "cell.toml"
-    save_toml(config, sim_config(tmp_path / "jobs.sqlite", parts=5, time_scale=0.02))
+    # the kind table: every part picked at the first attempt (the hostile one: test_job_copes)
+    cfg = sim_config(tmp_path / "jobs.sqlite", parts=5, time_scale=0.02, table="apart")
+    save_toml(config, cfg)
     proc = run("--config", str(config), "--json")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -44,7 +46,7 @@ def test_json_summary_on_the_simulated_cell(tmp_path: Path):
 
 def test_plain_output_and_sim_flag(tmp_path: Path):
     config = tmp_path / "cell.toml"
-    cfg = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.02)
+    cfg = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.02, table="apart")  # "done:"
     save_toml(
         config,
         cfg.model_copy(
@@ -98,8 +100,9 @@ def test_ctrl_c_stops_the_arm_and_exits_130(tmp_path: Path):
 
 
 def _sim_files(tmp_path: Path, parts: int = 6, time_scale: float = 0.1):
+    # the kind table: resuming and the records are checked on jobs that end done (exit 0)
     config = tmp_path / "cell.toml"
-    cfg = sim_config(tmp_path / "jobs.sqlite", parts=parts, time_scale=time_scale)
+    cfg = sim_config(tmp_path / "jobs.sqlite", parts=parts, time_scale=time_scale, table="apart")
     save_toml(config, cfg)
     return config, cfg
 

@@ -26,7 +26,8 @@ def run_job(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_the_users_config_file_and_folders(tmp_path: Path) -> None:
-    config = sim_config(tmp_path / "unused.sqlite", parts=3, time_scale=0.02)
+    # the kind table: the job ends done, so the log holds "table clear"
+    config = sim_config(tmp_path / "unused.sqlite", parts=3, time_scale=0.02, table="apart")
     config = config.model_copy(update={"job": config.job.model_copy(update={"records": None})})
     save_toml(paths.config_file(), config)
     work = tmp_path / "work"
@@ -48,7 +49,7 @@ def test_relative_records_are_beside_the_config_file(tmp_path: Path) -> None:
     folder.mkdir()
     (folder / "cell.toml").write_text(
         '[camera]\nbackend = "sim"\n[detector]\nkind = "classic"\n'
-        "[arm]\ntime_scale = 0.02\n[sim]\nparts = 2\n"
+        '[arm]\ntime_scale = 0.02\n[sim]\nparts = 2\ntable = "apart"\n'  # exits 0: a clear table
         '[job]\nrecords = "records/jobs.sqlite"\n'
     )
     proc = run_job(tmp_path, "--config", str(folder / "cell.toml"), "--json")

@@ -64,6 +64,13 @@ class Watch:
 
 
 @pytest.fixture
+def table() -> str:
+    """The kind table plus the bump: a grasp astray is then the bump's, not a phantom the
+    classical detector sees on a hostile surface (hostile frames: calibration/test_drift.py)."""
+    return "apart"
+
+
+@pytest.fixture
 def bumped(config) -> CellParts:  # type: ignore[no-untyped-def]
     cfg = config.model_copy(
         update={
@@ -183,7 +190,7 @@ def test_the_fiducials_are_never_picked(parts: CellParts) -> None:
 
 
 def test_sorter_job_accepts_on_the_flag_and_reports_the_event_in_json(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.02, seed=1)
+    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.02, seed=1, table="apart")
     bump = {"bump_px": 25.0, "bump_at_pick": 1}
     path = tmp_path / "cell.toml"
     save_toml(path, config.model_copy(update={"sim": config.sim.model_copy(update=bump)}))

@@ -76,6 +76,12 @@ def run_job(parts, detection, **settings) -> tuple[dict, TruthDetector, States]:
 
 
 @pytest.fixture
+def table() -> str:
+    """The kind table: no jaws taking room and no heaps, so a miss is the grasp angle's."""
+    return "apart"
+
+
+@pytest.fixture
 def any_angle(config):  # type: ignore[no-untyped-def]
     from sorter_gui.cell.backends import build_cell
 

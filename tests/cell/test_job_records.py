@@ -85,6 +85,12 @@ def start(job) -> tuple[threading.Thread, dict]:
 
 
 @pytest.fixture
+def table() -> str:
+    """The kind table: these tests count every pick of a job that clears the table."""
+    return "apart"
+
+
+@pytest.fixture
 def cell(parts):
     parts.camera.open()
     parts.arm.connect()

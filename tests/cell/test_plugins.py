@@ -66,6 +66,7 @@ def counting_arm(tmp_path, monkeypatch):
     monkeypatch.delitem(sys.modules, "counting_arm")
 
 
+@pytest.mark.parametrize("table", ["apart"])  # the kind table: the plugin arm clears it
 def test_an_installed_arm_plugin_runs_a_job(counting_arm, config):
     assert "counting" in plugins.installed(plugins.ARM)
     assert arm_backend("counting") is counting_arm.BACKEND

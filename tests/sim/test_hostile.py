@@ -235,11 +235,13 @@ def test_the_bump_shifts_the_image_by_the_configured_pixels(shift) -> None:
 
 
 def test_settings_follow_the_table_and_each_key_overrides() -> None:
-    assert settings_from_config(SimConfig()) == HostileSettings()
-    assert settings_from_config(SimConfig(table="hostile")) == HOSTILE_DEFAULTS
-    mixed = settings_from_config(SimConfig(table="hostile", strangers=0, fingers=False))
+    assert SimConfig().table == "hostile"  # the simulated cell's default (issue 20)
+    assert settings_from_config(SimConfig()) == HOSTILE_DEFAULTS
+    assert settings_from_config(SimConfig(table="apart")) == HostileSettings()
+    mixed = settings_from_config(SimConfig(strangers=0, fingers=False))
     assert mixed.strangers == 0 and not mixed.fingers and mixed.heaps == HOSTILE_DEFAULTS.heaps
-    assert settings_from_config(SimConfig(heaps=2)).heaps == 2
+    kind = settings_from_config(SimConfig(table="apart", heaps=2))
+    assert kind.heaps == 2 and kind.strangers == 0 and not kind.fingers
     arm = ArmConfig()
     assert (arm.jaw_width_mm, arm.jaw_thickness_mm, arm.jaw_opening_mm) == (7.0, 2.5, 11.0)
 

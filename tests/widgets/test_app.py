@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -31,8 +32,10 @@ def test_gui_runs_a_job_and_saves_a_screenshot(tmp_path: Path):
     # no --config: the user's config file (saved by the settings dialog) is what starts
     cfg = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.05)
     save_toml(paths.config_file(), cfg)
-    # start-up (~1.5 s before Start is clicked) plus the job's budget from the arm's timing
-    quit_after = 3.0 + job_budget_s(build_cell(cfg).arm, cfg, 3, slack_s=5.0)
+    # start-up (~1.5 s before Start is clicked) plus the job's budget from the arm's timing;
+    # with --start-job the window closes as soon as the job ends
+    cell = build_cell(cfg)
+    quit_after = 3.0 + job_budget_s(cell.arm, cfg, len(cell.world.parts), slack_s=30.0)
     shot = tmp_path / "shot.png"
     proc = run(
         "--start-job",
@@ -45,11 +48,13 @@ def test_gui_runs_a_job_and_saves_a_screenshot(tmp_path: Path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert f"config {paths.config_file()} (the user's config)" in proc.stderr
     assert "job picking" in proc.stderr
-    assert "job done: table clear" in proc.stderr
+    # the hostile table (the default): the job clears it or hands what it left to a person
+    ended = re.search(r"job (done: table clear|needs operator: \d+ part\(s\) left)", proc.stderr)
+    assert ended, proc.stderr[-2000:]
     image = QImage(str(shot))
     assert not image.isNull() and image.width() >= 800
     log = paths.log_file("sorter-gui").read_text()
-    assert "job done: table clear" in log  # the rotating log file, in the user's log folder
+    assert f"job {ended[1]}" in log  # the rotating log file, in the user's log folder
     assert f"log file {paths.log_file('sorter-gui')}" in proc.stderr  # said at start
     qsettings = Path(os.environ["XDG_CONFIG_HOME"]) / "sorter_gui" / "sorter-gui.conf"
     assert qsettings.is_file()  # window geometry

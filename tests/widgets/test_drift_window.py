@@ -17,7 +17,8 @@ def ms(seconds: float) -> int:
 
 @pytest.fixture
 def cell_config(tmp_path):  # type: ignore[no-untyped-def]
-    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1, seed=1)
+    # the kind table plus the bump: a grasp astray is the bump's (as in cell/test_job_drift.py)
+    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1, seed=1, table="apart")
     bump = {"bump_px": 25.0, "bump_at_pick": 1}
     return config.model_copy(update={"sim": config.sim.model_copy(update=bump)})
 

@@ -24,6 +24,12 @@ from sorter_gui.widgets.resume_prompt import ResumePrompt
 from sorter_gui.widgets.style import category_color
 
 
+@pytest.fixture
+def table() -> str:
+    """The kind table: the records, resumes and faults here are of jobs that clear it."""
+    return "apart"
+
+
 def ms(seconds: float) -> int:
     return int(seconds * 1000)
 

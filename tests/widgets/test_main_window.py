@@ -7,10 +7,12 @@ import logging
 import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDialog
+from support import unlisted_parts
 
 from sorter_gui.cell.job import JobState
 from sorter_gui.config import load_app_config
 from sorter_gui.sim.cell_config import job_budget_s, pick_seconds
+from sorter_gui.widgets.needs_operator import left_line
 from sorter_gui.widgets.plan_panel import REFERENCE_RUNS
 
 
@@ -36,6 +38,7 @@ def test_window_shows_frames_and_live_overlays(qtbot, window, services, cell_con
     assert image.width() > 0 and not image.isNull()
 
 
+@pytest.mark.parametrize("table", ["apart"])  # the kind table: every part done at the first go
 def test_full_job_empties_the_table(qtbot, window, services, cell_config):
     arm = services.parts.arm
     n = len(services.parts.world.parts)
@@ -59,6 +62,37 @@ def test_full_job_empties_the_table(qtbot, window, services, cell_config):
     assert services.records.job(summary["job_id"])["state"] == "done"
 
 
+def test_a_job_on_the_hostile_table_ends_done_or_shows_each_part_left(
+    qtbot, window, services, cell_config
+):
+    """The simulated cell's default table (touching parts, heaps, strangers, drifting light,
+    jaws that take room), from the Start button: the job ends done or needs an operator, whose
+    dialog lists each part left; every catalogue part the sim still has is among them, and no
+    stranger and no part is in a wrong bin."""
+    world = services.parts.world
+    assert cell_config.sim.table == "hostile" and world.jaws is not None
+    qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
+    budget = ms(job_budget_s(services.parts.arm, cell_config, len(world.parts)))
+    with qtbot.waitSignal(services.job.finished, timeout=budget) as blocker:
+        qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
+    summary = blocker.args[0]
+    truth = world.sim_truth()
+    assert summary["state"] in ("done", "needs operator"), summary
+    assert truth["strangers_binned"] == 0 and truth["wrong_bin"] == 0, truth
+    left = summary.get("left", [])
+    assert unlisted_parts(world, left) == [], left
+    if summary["state"] == "needs operator":
+        qtbot.waitUntil(lambda: hasattr(window, "needs_operator_dialog"), timeout=5000)
+        dialog = window.needs_operator_dialog
+        shown = [dialog.list.item(i).text() for i in range(dialog.list.count())]
+        assert shown == [left_line(e) for e in left] and shown
+        dialog.close()
+    else:
+        assert truth["sorted"] == truth["catalogue_parts"]
+    assert window.job_panel.start_button.isEnabled()
+    assert services.records.job(summary["job_id"])["state"] == summary["state"]
+
+
 def _start_and_wait_for_picking(qtbot, window, services, cell_config):
     qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
     qtbot.mouseClick(window.job_panel.start_button, Qt.MouseButton.LeftButton)
@@ -68,6 +102,7 @@ def _start_and_wait_for_picking(qtbot, window, services, cell_config):
     )
 
 
+@pytest.mark.parametrize("table", ["apart"])  # resumed, the job clears the table
 def test_pause_and_resume_mid_job(qtbot, window, services, cell_config):
     arm = services.parts.arm
     world = services.parts.world
@@ -118,6 +153,7 @@ def world_left(services) -> int:
     return len(services.parts.world.parts)
 
 
+@pytest.mark.parametrize("table", ["apart"])  # the first round holds every part (none deferred)
 def test_the_gas_run_again_on_the_shown_round(qtbot, window, services, cell_config):
     n = len(services.parts.world.parts)
     qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
@@ -171,6 +207,7 @@ def test_bad_settings_are_refused_good_ones_saved(qtbot, window, services, tmp_p
     assert saved == services.parts.config  # the next start runs what runs now
 
 
+@pytest.mark.parametrize("table", ["apart"])  # the next job ends done with the settings saved
 def test_saved_settings_drive_the_running_cell_and_the_next_jobs_record(
     qtbot, window, services, cell_config, tmp_path
 ):

@@ -105,10 +105,12 @@ def test_the_plan_event_carries_the_whole_round(qtbot, window, services, cell_co
         "planned": round(first.length_mm, 1),
         "detection_order": round(first.detection_order_mm, 1),
     }
-    # the window shows the job's own figures, not ones it worked out again
+    # the window shows the job's own figures of the last round planned, not ones it worked out
+    # again (on the hostile table rounds follow for the parts that waited for a neighbour)
+    last = plans[-1]
     text = window.plan_panel.summary.text()
-    assert f"{first.length_mm:.0f} mm" in text and f"{first.detection_order_mm:.0f} mm" in text
-    start = window._pixels([first.problem.start])[0]
+    assert f"{last.length_mm:.0f} mm" in text and f"{last.detection_order_mm:.0f} mm" in text
+    start = window._pixels([last.problem.start])[0]
     assert window.view.plan_layer.start_pixel == pytest.approx(tuple(start))
 
 

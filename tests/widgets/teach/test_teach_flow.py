@@ -23,7 +23,8 @@ TRAIN_BUDGET_S = 300
 def cell_config(tmp_path):
     """The flow sorts at the fixed 0.5 set in the config: a few iterations choose no usable
     operating point (one validation photo of 4 parts leaves only the surest part above it)."""
-    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1)
+    # the kind table: the pre-labels are the parts (a stranger pre-labelled would be taught as one)
+    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1, table="apart")
     detector = config.detector.model_copy(update={"score_threshold": 0.5})
     return config.model_copy(update={"detector": detector})
 
