@@ -1,10 +1,12 @@
 """The operator window during a simulated job; prints a markdown table.
 
     .venv/bin/python benchmarks/gui.py [--parts 10] [--time-scale 1.0] [--fps 17]
-        [--detector diffddet] [--opcua-clients 20]
+        [--detector diffddet] [--opcua-clients 20] [--table hostile|apart]
 
 The real window (offscreen) on the real simulated cell: 2448x2050 camera frames at 17 fps, live
-detection on, a whole sorting job started from the Start button. Measured:
+detection on, a whole sorting job started from the Start button. The table is the simulated
+cell's default, the hostile one (touching parts, heaps, strangers, drifting light, jaws that take
+room); ``--table apart`` measures the kind table of earlier rounds' figures. Measured:
 
 - frames shown per second by the live view, against frames delivered by the camera;
 - live detections shown per second: results of the live detector (the classical one, or with
@@ -88,6 +90,12 @@ def main(argv: list[str] | None = None) -> int:
         help="the live and the job's detector (diffddet: the shipped model)",
     )
     p.add_argument(
+        "--table",
+        choices=("hostile", "apart"),
+        default=None,
+        help="[sim] table (default: the simulated cell's, the hostile one)",
+    )
+    p.add_argument(
         "--switch-interval",
         type=float,
         default=None,
@@ -120,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         fps=args.fps,
         width=args.width,
         height=args.height,
+        table=args.table,
     )
     config = config.model_copy(
         update={"detector": config.detector.model_copy(update={"kind": args.detector})}
@@ -335,7 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     phases = summary["phase_seconds"]
     rows.append(("phases (s)", ", ".join(f"{k} {v:.2f}" for k, v in phases.items()), ""))
     print(
-        f"GUI during a simulated job ({args.parts} parts, arm time scale {args.time_scale:g},"
+        f"GUI during a simulated job ({args.parts} parts, {config.sim.table} table,"
+        f" arm time scale {args.time_scale:g},"
         f" {os.cpu_count()} CPUs, thread switch interval {sys.getswitchinterval() * 1000:g} ms,"
         f" load average {os.getloadavg()[0]:.1f})\n"
     )

@@ -2,8 +2,11 @@
 
 Seeded any-angle tables (12 parts each, the shipped config otherwise: its detector, planner,
 calibration path and retry rule), the simulated arm's clock sped up. The sim knows where every
-part lies, so each grasp's angle error is measured against the truth. Prints a markdown table:
-jobs, picks, first-attempt success, retries, parts left, and the grasp angle error.
+part lies, so each grasp's angle error is measured against the truth. The tables are the kind
+ones (``[sim] table = "apart"``, set here whatever the config says): the figures are compared
+with earlier rounds', and a grasp's error is the angle's alone, not a neighbour's or a jaw's
+(the hostile table, the simulated cell's default, is ``benchmarks/hostile.py``'s). Prints a
+markdown table: jobs, picks, first-attempt success, retries, parts left, and the grasp angle error.
 
     .venv/bin/python benchmarks/jobs.py [--jobs 17] [--config CFG] [--angles any|paper]
         [--detector diffddet|classic] [--json OUT]
@@ -86,7 +89,7 @@ def run(
         )
     config = config.model_copy(
         update={
-            "sim": config.sim.model_copy(update={"seed": seed, "angles": angles}),
+            "sim": config.sim.model_copy(update={"seed": seed, "angles": angles, "table": "apart"}),
             "arm": config.arm.model_copy(update={"time_scale": TIME_SCALE}),
             **(
                 {"detector": config.detector.model_copy(update={"kind": detector})}

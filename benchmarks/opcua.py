@@ -10,7 +10,9 @@ clients on localhost, each in its own thread and event loop).
    (target: <= 5 % more), and the lag of a 10 ms ticker thread meanwhile (a stand-in for the
    window's event loop: target p99 <= 50 ms).
 3. Method call round trip (Stop with no job: the access check, the cell, the answer) and a read.
-Prints markdown tables; the figures depend on the machine's load (printed).
+Prints markdown tables; the figures depend on the machine's load (printed). The jobs run on the
+kind table (``[sim] table = "apart"``, not the simulated cell's hostile default), so the job's
+time with and without the server, and against earlier rounds' figures, is the same work.
 """
 
 from __future__ import annotations
@@ -161,7 +163,9 @@ def latencies(clock: EventClock, subs: list[Subscriber]) -> list[float]:
 
 
 def new_cell(folder: Path, parts: int, seed: int) -> HeadlessCell:
-    config = sim_config(folder / f"jobs{seed}.sqlite", parts=parts, time_scale=0.02, seed=seed)
+    config = sim_config(
+        folder / f"jobs{seed}.sqlite", parts=parts, time_scale=0.02, seed=seed, table="apart"
+    )
     cell = HeadlessCell(build_cell(config), None, mode=ControlMode.REMOTE)
     cell.open()
     return cell

@@ -18,9 +18,12 @@ records file:
   after a random number of picks, sometimes killed again after the restart, then resumed with
   ``sorter-job --resume`` until the job is done.
 
-After each job the simulated table (the world itself, or the state the process left beside the
-records) and the records are compared: a part in a bin with no ``done`` pick is a pick *lost*;
-a part with more than one ``done`` pick, or a ``done`` pick of no part, is *duplicated*.
+Every table is the kind one (``[sim] table = "apart"``, not the simulated cell's hostile
+default): a job there ends with the table clear, so a part left or binned twice is the fault's
+doing, and the figures compare with earlier rounds'. After each job the simulated table (the
+world itself, or the state the process left beside the records) and the records are compared:
+a part in a bin with no ``done`` pick is a pick *lost*; a part with more than one ``done`` pick,
+or a ``done`` pick of no part, is *duplicated*.
 """
 
 from __future__ import annotations
@@ -154,7 +157,9 @@ def window_job(index: int, rng: random.Random, args, tally: Tally, probe: LagPro
     tmp = Path(tempfile.mkdtemp(prefix=f"soak-window-{index}-"))
     n = rng.randint(4, 10)
     seed = rng.randint(0, 10**6)
-    config = sim_config(tmp / "jobs.sqlite", parts=n, time_scale=args.time_scale, seed=seed)
+    config = sim_config(
+        tmp / "jobs.sqlite", parts=n, time_scale=args.time_scale, seed=seed, table="apart"
+    )
     parts = build_cell(config)
     camera = UnpluggableCamera(parts.camera)
     parts.camera = camera
@@ -268,7 +273,9 @@ def killed_job(index: int, rng: random.Random, args, tally: Tally) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=f"soak-killed-{index}-"))
     n = rng.randint(4, 10)
     seed = rng.randint(0, 10**6)
-    cfg = sim_config(tmp / "jobs.sqlite", parts=n, time_scale=args.time_scale, seed=seed)
+    cfg = sim_config(
+        tmp / "jobs.sqlite", parts=n, time_scale=args.time_scale, seed=seed, table="apart"
+    )
     save_toml(tmp / "cell.toml", cfg)
     base = [*CLI, "--config", str(tmp / "cell.toml")]
     kills: list[str] = []

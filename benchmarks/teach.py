@@ -13,6 +13,9 @@ The real window (offscreen) on the simulated cell, its camera delivering 2448x20
 2. Capture: frames saved per second when each capture is started as soon as the previous one
    is written (the newest frame each time), PNG and JPEG, with and without pre-labelling by
    the cell's detector, and the camera's own rate meanwhile.
+
+The camera shows the kind table (``[sim] table = "apart"``, not the simulated cell's hostile
+default), so the frames (and what they cost to encode and pre-label) compare with earlier rounds'.
 """
 
 from __future__ import annotations
@@ -279,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     tmp = Path(tempfile.mkdtemp(prefix="teach-bench-"))
     os.environ["XDG_DATA_HOME"] = str(tmp / "data")  # the teach project goes there
-    config = sim_config(tmp / "jobs.sqlite", parts=12, fps=args.fps, width=W, height=H)
+    config = sim_config(
+        tmp / "jobs.sqlite", parts=12, fps=args.fps, width=W, height=H, table="apart"
+    )
     services = make_services(build_cell(config), None)
     window = MainWindow(services)
     window.resize(1500, 950)
