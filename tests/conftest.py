@@ -29,3 +29,12 @@ def user_home(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Monk
         monkeypatch.setenv(variable, str(home / folder))
     monkeypatch.setenv("XDG_CACHE_HOME", _CACHE)
     return home
+
+
+@pytest.fixture
+def table() -> str | None:
+    """``[sim] table`` of the simulated cell the ``config`` (tests/cell) and ``cell_config``
+    (tests/widgets) fixtures build: None, the simulated cell's default (the hostile table). A
+    test of something else that needs outcomes only the kind table gives overrides this with
+    ``"apart"`` and says why."""
+    return None

@@ -47,14 +47,6 @@ def no_leaks(qapp):
 
 
 @pytest.fixture
-def table() -> str | None:
-    """``[sim] table`` of the ``cell_config`` fixture: None, the simulated cell's default (the
-    hostile table). A test of something else that needs outcomes only the kind table gives
-    overrides this with ``"apart"`` and says why."""
-    return None
-
-
-@pytest.fixture
 def cell_config(tmp_path, table):
     return sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1, table=table)
 
