@@ -292,7 +292,11 @@ def test_config_contents_that_cannot_be_used_are_one_line(tmp_path: Path):
     cases = [
         ("", "the configuration file is empty"),
         ("# only a comment\n\n", "the configuration file is empty"),
-        (records + "[sim]\nparts = 200\n", "sim.parts = 200: make_scene: could not place 200"),
+        (records + "[sim]\nparts = 200\n", "sim.parts = 200: make_hostile_scene: no room for"),
+        (
+            records + '[sim]\nparts = 200\ntable = "apart"\n',
+            "sim.parts = 200: make_scene: could not place 200",
+        ),
         (
             records + f'[calibration]\nfile = "{tmp_path / "none.json"}"\n',
             "calibration.file: ",
