@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from PySide6.QtCore import QRectF, Qt, QTimer, Slot
-from PySide6.QtGui import QImage, QPainter, QPixmap, QWheelEvent
+from PySide6.QtGui import QImage, QPainter, QPixmap, QPixmapCache, QWheelEvent
 from PySide6.QtWidgets import QGraphicsPixmapItem, QGraphicsScene, QGraphicsView, QWidget
 
 from sorter_gui.cell.frames import Preview, RateMeter
@@ -39,6 +39,7 @@ class LiveView(QGraphicsView):
         self.scene().addItem(self.detection_layer)
         self.scene().addItem(self.detection_layer.labels_item)
         self.scene().addItem(self.plan_layer)
+        self._reserve_layer_caches()
         self._pending: Preview | None = None
         self._frame_size: tuple[int, int] | None = None
         self._user_zoomed = False
@@ -145,5 +146,19 @@ class LiveView(QGraphicsView):
 
     def resizeEvent(self, event) -> None:
         super().resizeEvent(event)
+        self._reserve_layer_caches()
         if not self._user_zoomed:
             self.fit()
+
+    def _reserve_layer_caches(self) -> None:
+        """Make Qt's pixmap cache (10 MB by default, shared by the application) hold twice
+        what the overlay layers' device caches take at the viewport's size (the rest: the
+        labels' caches and the window's other pixmaps). Too small, the layers evict each other
+        and all of them are painted again with every frame: three layers at 1000x800 px are
+        9.4 MB, and the window spent ~40 % of its GUI thread repainting them during a job
+        (benchmarks/gui.py, hostile table)."""
+        layers = (self.detection_layer, self.plan_layer, self.room_layer)
+        size = self.viewport().size()
+        needed = 2 * len(layers) * (size.width() * size.height() * 4 // 1024)
+        if QPixmapCache.cacheLimit() < needed:
+            QPixmapCache.setCacheLimit(needed)
