@@ -56,7 +56,9 @@ def opcua_config(tmp_path) -> OpcuaConfig:
 
 @pytest.fixture
 def cell(tmp_path):
-    parts = build_cell(sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.02))
+    # the kind table: the jobs driven over OPC UA end done with every part picked
+    config = sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.02, table="apart")
+    parts = build_cell(config)
     records = JobRecords(tmp_path / "jobs.sqlite")
     cell = HeadlessCell(parts, records, recipes=tmp_path / "recipes")
     cell.open()

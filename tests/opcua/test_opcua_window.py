@@ -21,7 +21,8 @@ from sorter_gui.widgets.main_window import MainWindow
 
 @pytest.fixture
 def window(tmp_path, opcua_config, users, monkeypatch):
-    config = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.05)
+    # the kind table: the job started over OPC UA picks every part
+    config = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.05, table="apart")
     config = config.model_copy(
         update={"opcua": opcua_config.model_copy(update={"users": users.path})}
     )
