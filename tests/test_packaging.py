@@ -133,10 +133,14 @@ def test_a_wheel_installed_anywhere_sorts_the_simulated_table(tmp_path: Path) ->
     assert Path(package_file).is_relative_to(target) and Path(config).is_relative_to(target)
 
     job = run("-m", "sorter_gui.cell.job_cli", "--sim", "--json", timeout=600)
-    assert job.returncode == 0, job.stderr[-3000:]
     summary = json.loads(job.stdout.strip().splitlines()[-1])
-    assert summary["parts_found"] >= 12 and summary["parts_left"] == 0
-    assert summary["sim_parts_on_table"] == 0
+    # the shipped default is the hostile table: the job clears it (exit 0) or ends needing an
+    # operator with each part it left listed (exit 1)
+    ended = (job.returncode, summary["state"])
+    assert ended in ((0, "done"), (1, "needs operator")), job.stderr[-3000:]
+    assert summary["state"] == "done" or summary["left"], summary
+    truth = summary["sim_truth"]
+    assert truth["catalogue_parts"] == 12 and truth["sorted"] > 0, truth
     assert "(the shipped default)" in job.stderr
     data = home / ".local" / "share" / "sorter-gui"
     assert (data / "jobs.sqlite").is_file()  # the records, in the user's data folder
