@@ -5,6 +5,7 @@ No Qt here, and nothing of :mod:`sorter_gui.cell`."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from sorter_gui.config import (
     AppConfig,
@@ -15,6 +16,7 @@ from sorter_gui.config import (
     SimConfig,
 )
 from sorter_gui.domain.arm import MoveMode, Pose
+from sorter_gui.sim.hostile import settings_from_config
 
 
 def sim_config(
@@ -25,12 +27,20 @@ def sim_config(
     seed: int = 0,
     width: int | None = None,
     height: int | None = None,
+    table: Literal["apart", "hostile"] | None = None,
 ) -> AppConfig:
+    """A fast simulated cell with the classical detector; ``table`` unset: ``[sim]``'s default
+    (the hostile table), ``"apart"``: the kind one."""
+    sim = (
+        SimConfig(seed=seed, parts=parts)
+        if table is None
+        else SimConfig(seed=seed, parts=parts, table=table)
+    )
     return AppConfig(
         camera=CameraConfig(backend="sim", fps=fps, width=width, height=height),
         arm=ArmConfig(backend="sim", time_scale=time_scale),
         detector=DetectorConfig(kind="classic"),
-        sim=SimConfig(seed=seed, parts=parts),
+        sim=sim,
         job=JobConfig(records=records),
     )
 
@@ -48,6 +58,8 @@ def pick_seconds(arm: object, config: AppConfig) -> float:
 
 def job_budget_s(arm: object, config: AppConfig, parts: int, slack_s: float = 20.0) -> float:
     """How long a whole job may take: every part picked once per allowed round, plus slack for
-    detection and planning on a loaded machine."""
+    detection and planning on a loaded machine; on a table whose jaws take room (the hostile
+    one), also every singulation push the job may make (each no longer than a pick)."""
     rounds = 1 + config.job.max_retries
-    return parts * rounds * pick_seconds(arm, config) + slack_s
+    pushes = config.job.singulation_pushes if settings_from_config(config.sim).fingers else 0
+    return (parts * rounds + pushes) * pick_seconds(arm, config) + slack_s

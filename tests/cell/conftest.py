@@ -35,8 +35,8 @@ def no_leaks(qapp):
 
 
 @pytest.fixture
-def config(tmp_path):
-    return sim_config(tmp_path / "jobs.sqlite")
+def config(tmp_path, table):
+    return sim_config(tmp_path / "jobs.sqlite", table=table)
 
 
 @pytest.fixture

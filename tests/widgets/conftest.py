@@ -47,8 +47,8 @@ def no_leaks(qapp):
 
 
 @pytest.fixture
-def cell_config(tmp_path):
-    return sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1)
+def cell_config(tmp_path, table):
+    return sim_config(tmp_path / "jobs.sqlite", parts=4, time_scale=0.1, table=table)
 
 
 @pytest.fixture
