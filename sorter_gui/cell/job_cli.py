@@ -361,7 +361,12 @@ def table_clear(summary: dict, world: SimulatedTable | None = None) -> bool:
     if isinstance(world, KnowsTruth):
         summary["sim_truth"] = world.sim_truth()
     if world is not None:
-        on_table = len(world.parts)
+        # strangers stay on the table by design: only the catalogue's parts make it not clear
+        on_table = (
+            sum(1 for e in summary["sim_truth"]["left"] if e["reason"] != "stranger")
+            if "sim_truth" in summary
+            else len(world.parts)
+        )
         summary["sim_parts_on_table"] = on_table
         if on_table:
             print(

@@ -233,5 +233,22 @@ def test_parts_the_detector_misses_fail_the_job_on_the_simulated_cell(cell, caps
     summary = blind.run()
     assert summary["state"] == "done" and summary["parts_left"] == 0  # all the job can know
     assert not table_clear(summary, cell.world)
-    assert summary["sim_parts_on_table"] == len(cell.world.parts) > 0
+    catalogue_parts = [p for p in cell.world.parts if not cell.world.is_stranger(p)]
+    assert summary["sim_parts_on_table"] == len(catalogue_parts) > 0
     assert "still on the simulated table" in capsys.readouterr().err
+
+
+def test_strangers_left_on_the_table_leave_it_clear(cell, capsys):
+    from sorter_gui.cell.job_cli import table_clear
+
+    world = cell.world
+    strangers = [p for p in world.parts if world.is_stranger(p)]
+    assert strangers  # the hostile table, the simulated cell's default
+    removed = [world.remove_part(p.id) for p in world.parts if not world.is_stranger(p)]
+    summary = {"state": "done", "parts_left": 0}
+    assert table_clear(summary, world)
+    assert summary["sim_parts_on_table"] == 0
+    assert capsys.readouterr().err == ""
+    world.add_part(removed[0])
+    assert not table_clear(summary, world)
+    assert summary["sim_parts_on_table"] == 1
