@@ -262,8 +262,10 @@ def look_at_table(
         px = rectangle_px(det, aspect)
         seen.append(Stranger(sid, det, why, px, Footprint(sid, mapping.pixel_to_table(px), True)))
     occupied = None
-    if room.foreground and image is not None and tasks:
-        mm_per_px = math.sqrt(abs(float(np.linalg.det(mapping.jacobian(*tasks[0].pixel)))))
+    if room.foreground and image is not None:
+        # with no part seen, the foreground still tells whether the table is really clear
+        at = tasks[0].pixel if tasks else (image.shape[1] / 2, image.shape[0] / 2)
+        mm_per_px = math.sqrt(abs(float(np.linalg.det(mapping.jacobian(*at)))))
         explained = [*part_px, *(s.footprint_px for s in seen)]
         grow_px = room.explained_grow_mm / max(mm_per_px, 1e-6)
         occupied = Foreground(image, mapping, explained, grow_px, FILL_MM / max(mm_per_px, 1e-6))

@@ -277,7 +277,7 @@ class SortJob:
                     retries += 1
                 rounds += 1
             recorder.flush()
-            if remaining:
+            if remaining or self._unseen(look):
                 self._needs_operator(frame, look, rounds, retries)
             else:
                 rejected = self.tally.counts.rejected
@@ -344,6 +344,11 @@ class SortJob:
                 f"{stranger.id} at ({key[0]}, {key[1]}) mm: an obstacle, never picked "
                 f"({stranger.why})",
             )
+
+    def _unseen(self, look: TableLook | None) -> bool:
+        """Part-sized foreground that no detection explains: the table only looks clear."""
+        left = [] if look is None else left_parts(look, self.drift.mapping)
+        return any(entry["reason"] == LeftReason.UNSEEN for entry in left)
 
     def _needs_operator(
         self, frame: Frame | None, look: TableLook | None, rounds: int, retries: int
