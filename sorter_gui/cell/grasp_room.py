@@ -164,14 +164,18 @@ class Foreground:
             cv2.fillConvexPoly(known, np.round(_grown(poly, grow_px) * scale).astype(np.int32), 255)
         self.mask = cv2.bitwise_and(mask, cv2.bitwise_not(known))
 
-    def blobs(self, min_mm: float, max_mm: float, mm_per_px: float) -> list[tuple[float, ...]]:
+    def blobs(
+        self, min_mm: float, max_mm: float, mm_per_px: float, min_side_mm: float = 0.0
+    ) -> list[tuple[float, ...]]:
         """Boxes (x0, y0, x1, y1 full-frame px) of the unexplained foreground's pieces between
-        ``min_mm`` and ``max_mm`` across: things on the table no detection saw."""
+        ``min_mm`` and ``max_mm`` across and at least ``min_side_mm`` the other way: things on
+        the table no detection saw (not a thin line: a printed or cut mat's grid)."""
         count, _labels, stats, _ = cv2.connectedComponentsWithStats(self.mask, connectivity=8)
         out = []
         for x, y, w, h, _area in stats[1:count]:
             size_mm = max(w, h) / self.scale * mm_per_px
-            if min_mm <= size_mm <= max_mm:
+            side_mm = min(w, h) / self.scale * mm_per_px
+            if min_mm <= size_mm <= max_mm and side_mm >= min_side_mm:
                 out.append(tuple(float(v) / self.scale for v in (x, y, x + w, y + h)))
         return out
 

@@ -153,6 +153,7 @@ def left_entry(room: PartRoom, reason: str | None = None) -> dict[str, Any]:
 
 
 UNSEEN_MM = (4.0, 30.0)  # the size of a thing the detector may have missed
+UNSEEN_MIN_SIDE_MM = 1.2  # and its width: a thinner piece is a line of the table's surface
 MOST_UNSEEN = 20
 
 
@@ -164,7 +165,7 @@ def left_parts(look: TableLook, mapping: PlanarMapping | None = None) -> list[di
     occupied = look.occupied
     if mapping is None or occupied is None or not occupied.mm_per_px:
         return out
-    blobs = occupied.blobs(*UNSEEN_MM, occupied.mm_per_px)[:MOST_UNSEEN]
+    blobs = occupied.blobs(*UNSEEN_MM, occupied.mm_per_px, UNSEEN_MIN_SIDE_MM)[:MOST_UNSEEN]
     for i, box in enumerate(blobs, start=1):
         u, v = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
         x, y = (float(c) for c in mapping.pixel_to_table([(u, v)])[0])

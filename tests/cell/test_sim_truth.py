@@ -57,7 +57,7 @@ def test_a_stranger_left_on_the_table_is_listed_with_its_reason(tmp_path: Path) 
     proc = run("--config", str(config), "--sim", "--scene", str(scene), "--json", "--no-records")
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     truth = summary["sim_truth"]
-    assert proc.returncode == 1  # the table is not clear: the coin is still on it
+    assert proc.returncode == 0, proc.stderr  # strangers stay: only catalogue parts count
     assert truth["catalogue_parts"] == 2 and truth["sorted"] == 2
     assert truth["left"] == [{"id": "s000", "part": "coin", "reason": "stranger"}]
 
