@@ -20,7 +20,8 @@ CLI = [sys.executable, "-m", "sorter_gui.cell.job_cli"]
 
 def _config(tmp_path, opcua_config, users):
     path = tmp_path / "cell.toml"
-    config = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.02)
+    # the kind table: the line's job ends done with every part picked
+    config = sim_config(tmp_path / "jobs.sqlite", parts=3, time_scale=0.02, table="apart")
     save_toml(
         path,
         config.model_copy(update={"opcua": opcua_config.model_copy(update={"users": users.path})}),

@@ -99,8 +99,9 @@ def test_import_finetune_detect(tmp_path: Path, base_model: Path, names, capsys)
     out = capsys.readouterr().out
     labels = [line.split()[0] for line in out.splitlines()[1:-1]]
     assert labels and all(label[:-1] in names and label[-1] in "0123" for label in labels)
-    # and the threshold it ran at, with where it came from
-    assert "score threshold 0.000, set in the configuration (the model's operating point" in out
+    # and the threshold it ran at, with where it came from (one validation photo is too few
+    # parts to choose an operating point on: the model records none)
+    assert "score threshold 0.000, set in the configuration (the model records no operating" in out
 
 
 def test_init_without_config_uses_the_shipped_finetune_settings(
