@@ -16,7 +16,7 @@ from pathlib import Path
 from PySide6.QtCore import QObject, QThread, Signal, Slot
 
 from sorter_gui.cell.detector_service import DetectorService
-from sorter_gui.cell.threads import start_worker, stop_thread
+from sorter_gui.cell.threads import OneRequestService
 from sorter_gui.config import DetectorConfig
 from sorter_gui.teach.compare import Comparison, score_model
 from sorter_gui.teach.models import detector_parts, model_parts
@@ -92,38 +92,8 @@ class EvaluationWorker(QObject):
         self.finished.emit(result)
 
 
-class EvaluationService(QObject):
-    progress = Signal(int, int)
-    finished = Signal(object)
-    error = Signal(str)
-    _run = Signal(object)
+class EvaluationService(OneRequestService):
+    """Scores in a thread of its own; ``start(job)`` takes an :class:`EvaluationJob`."""
 
     def __init__(self, current: DetectorService, parent: QObject | None = None) -> None:
-        super().__init__(parent)
-        self._worker = EvaluationWorker(current)
-        self._worker.progress.connect(self.progress)
-        self._worker.finished.connect(self._on_done)
-        self._worker.error.connect(self._on_error)
-        self._run.connect(self._worker.run)
-        self._thread = start_worker(self._worker, "teach-evaluate")
-        self.busy = False
-
-    def start(self, job: EvaluationJob) -> bool:
-        if self.busy:
-            return False
-        self.busy = True
-        self._run.emit(job)
-        return True
-
-    @Slot(object)
-    def _on_done(self, result: Comparison) -> None:
-        self.busy = False
-        self.finished.emit(result)
-
-    @Slot(str)
-    def _on_error(self, message: str) -> None:
-        self.busy = False
-        self.error.emit(message)
-
-    def stop(self) -> None:
-        stop_thread(self._thread, 60.0)
+        super().__init__(EvaluationWorker(current), "teach-evaluate", parent)

@@ -10,7 +10,7 @@ from collections.abc import Callable, Sequence
 from PySide6.QtCore import QObject, QThread, Signal, Slot
 
 from sorter_gui.cell.detector_service import DetectorService
-from sorter_gui.cell.threads import start_worker, stop_thread
+from sorter_gui.cell.threads import OneRequestService
 from sorter_gui.teach.captures import CapturedFrame, CaptureFolder
 from sorter_gui.teach.proposals import proposals
 from sorter_gui.vision.uncertainty import Uncertainty, photo_uncertainty
@@ -47,12 +47,7 @@ class ProposalWorker(QObject):
         self.finished.emit(proposals(scored))
 
 
-class ProposalService(QObject):
-    progress = Signal(int, int)
-    finished = Signal(object)
-    error = Signal(str)
-    _run = Signal(object)
-
+class ProposalService(OneRequestService):
     def __init__(
         self,
         detector: DetectorService,
@@ -61,33 +56,9 @@ class ProposalService(QObject):
         parent: QObject | None = None,
     ) -> None:
         """``min_angle_confidence``: the job's, read at each request (the config may change)."""
-        super().__init__(parent)
+        super().__init__(ProposalWorker(detector, folder), "teach-propose", parent)
         self._min_angle_confidence = min_angle_confidence
-        self._worker = ProposalWorker(detector, folder)
-        self._worker.progress.connect(self.progress)
-        self._worker.finished.connect(self._on_done)
-        self._worker.error.connect(self._on_error)
-        self._run.connect(self._worker.run)
-        self._thread = start_worker(self._worker, "teach-propose")
-        self.busy = False
 
-    def start(self, frames: Sequence[CapturedFrame]) -> bool:
+    def start(self, frames: Sequence[CapturedFrame]) -> bool:  # type: ignore[override]
         """Score ``frames``; False while a ranking is still running."""
-        if self.busy:
-            return False
-        self.busy = True
-        self._run.emit((list(frames), self._min_angle_confidence()))
-        return True
-
-    @Slot(object)
-    def _on_done(self, ranked: object) -> None:
-        self.busy = False
-        self.finished.emit(ranked)
-
-    @Slot(str)
-    def _on_error(self, message: str) -> None:
-        self.busy = False
-        self.error.emit(message)
-
-    def stop(self) -> None:
-        stop_thread(self._thread, 60.0)
+        return super().start((list(frames), self._min_angle_confidence()))

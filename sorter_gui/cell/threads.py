@@ -10,7 +10,7 @@ import logging
 import warnings
 import weakref
 
-from PySide6.QtCore import QObject, QThread, QTimer
+from PySide6.QtCore import QObject, QThread, QTimer, Signal, Slot
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +37,48 @@ def stop_thread(thread: QThread, timeout_s: float = 5.0) -> bool:
     if not ok:
         log.error("thread %s did not stop within %.1f s", thread.objectName(), timeout_s)
     return ok
+
+
+class OneRequestService(QObject):
+    """A worker (with ``run(request)`` and ``progress``/``finished``/``error`` signals) in a
+    thread of its own, one request at a time: ``start`` is refused while one runs; its signals
+    arrive in the service's thread."""
+
+    progress = Signal(int, int)
+    finished = Signal(object)
+    error = Signal(str)
+    _run = Signal(object)
+
+    def __init__(self, worker: QObject, name: str, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self._worker = worker
+        worker.progress.connect(self.progress)  # type: ignore[attr-defined]
+        worker.finished.connect(self._on_done)  # type: ignore[attr-defined]
+        worker.error.connect(self._on_error)  # type: ignore[attr-defined]
+        self._run.connect(worker.run)  # type: ignore[attr-defined]
+        self._thread = start_worker(worker, name)
+        self.busy = False
+
+    def start(self, request: object) -> bool:
+        """Hand ``request`` to the worker; False while the last one is still running."""
+        if self.busy:
+            return False
+        self.busy = True
+        self._run.emit(request)
+        return True
+
+    @Slot(object)
+    def _on_done(self, result: object) -> None:
+        self.busy = False
+        self.finished.emit(result)
+
+    @Slot(str)
+    def _on_error(self, message: str) -> None:
+        self.busy = False
+        self.error.emit(message)
+
+    def stop(self) -> None:
+        stop_thread(self._thread, 60.0)
 
 
 def running_threads() -> list[str]:
