@@ -117,3 +117,32 @@ def write_yolo_obb(
     config = {"path": ".", **{s: f"images/{s}" for s in splits}, "names": list(names)}
     (root / "data.yaml").write_text(yaml.safe_dump(config))
     return root / "data.yaml"
+
+
+TINY_NETWORK = """
+[model]
+input_width = 64
+input_height = 64
+widths = [8, 8, 16, 16]
+stem_width = 8
+layers = [1, 1, 1, 1]
+hidden_dim = 16
+num_heads = 2
+dim_feedforward = 32
+dim_dynamic = 4
+num_stages = 2
+num_proposals = 8
+"""
+
+
+def tiny_run_toml(
+    iterations: int = 2, val_every: int = 2, val_images: int | None = None, **train: float
+) -> str:
+    """A sorter-train config of a tiny network that trains in seconds; ``train``: more
+    ``[train]`` settings."""
+    settings = {"iterations": iterations, "batch_size": 2, "checkpoint_every": 2}
+    settings["val_every"] = val_every
+    if val_images is not None:
+        settings["val_images"] = val_images
+    settings |= {"log_every": 1, "threads": 1, **train}
+    return TINY_NETWORK + "\n[train]\n" + "".join(f"{k} = {v}\n" for k, v in settings.items())

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from helpers import bar_dataset
+from helpers import bar_dataset, tiny_run_toml
 
 from sorter_gui.config import AppConfig
 from sorter_gui.vision import eval_cli
@@ -27,30 +27,8 @@ from sorter_gui.vision.diffddet.train_cli import main
 from sorter_gui.vision.operating_point import DEFAULT_THRESHOLD, MIN_VALIDATION_PARTS
 from sorter_gui.vision.results import detection_to_result, save_results
 
-TINY = """
-[model]
-input_width = 64
-input_height = 64
-widths = [8, 8, 16, 16]
-stem_width = 8
-layers = [1, 1, 1, 1]
-hidden_dim = 16
-num_heads = 2
-dim_feedforward = 32
-dim_dynamic = 4
-num_stages = 2
-num_proposals = 8
-
-[train]
-iterations = 2
-batch_size = 2
-checkpoint_every = 2
-val_every = 2
-log_every = 1
-threads = 1
-target_precision = 0.9
-holdout_fraction = 0.25
-"""
+#: the [train] settings of these runs beyond the tiny defaults
+HOLD_OUT = {"target_precision": 0.9, "holdout_fraction": 0.25}
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +36,7 @@ def held_out_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("op")
     # 3 photos of 4 parts held out: enough parts (MIN_VALIDATION_PARTS) to choose on
     bar_dataset(root / "bars", 12, 64, 64, parts=4, grid=(2, 2))
-    (root / "cfg.toml").write_text(TINY)
+    (root / "cfg.toml").write_text(tiny_run_toml(**HOLD_OUT))
     out = root / "run"
     args = ["--data", str(root / "bars"), "--config", str(root / "cfg.toml"), "--out", str(out)]
     assert main([*args, "--no-progress"]) == 0
@@ -88,7 +66,7 @@ def test_without_val_a_seeded_part_is_held_out_and_chooses_the_operating_point(
 
 def test_the_holding_out_is_logged(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     bar_dataset(tmp_path / "bars", 3, 64, 64, parts=2, grid=(2, 2))
-    (tmp_path / "cfg.toml").write_text(TINY.replace("iterations = 2", "iterations = 1"))
+    (tmp_path / "cfg.toml").write_text(tiny_run_toml(iterations=1, **HOLD_OUT))
     args = ["--data", str(tmp_path / "bars"), "--config", str(tmp_path / "cfg.toml")]
     with caplog.at_level(logging.INFO, logger="sorter_gui.vision.diffddet.train_cli"):
         assert main([*args, "--out", str(tmp_path / "r"), "--no-progress"]) == 0
@@ -103,7 +81,7 @@ def test_too_few_validation_parts_record_no_operating_point(
 ) -> None:
     # one held-out photo of 2 parts: a threshold chosen there would be noise
     bar_dataset(tmp_path / "bars", 4, 64, 64, parts=2, grid=(2, 2))
-    (tmp_path / "cfg.toml").write_text(TINY)
+    (tmp_path / "cfg.toml").write_text(tiny_run_toml(**HOLD_OUT))
     out = tmp_path / "run"
     args = ["--data", str(tmp_path / "bars"), "--config", str(tmp_path / "cfg.toml")]
     with caplog.at_level(logging.WARNING, logger="sorter_gui.vision.diffddet.train"):

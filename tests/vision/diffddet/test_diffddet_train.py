@@ -9,38 +9,14 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import bar_dataset
+from helpers import bar_dataset, tiny_run_toml
 
 from sorter_gui.vision.diffddet import load_detector
 from sorter_gui.vision.diffddet.train_cli import main
 
-TINY = """
-[model]
-input_width = 64
-input_height = 64
-widths = [8, 8, 16, 16]
-stem_width = 8
-layers = [1, 1, 1, 1]
-hidden_dim = 16
-num_heads = 2
-dim_feedforward = 32
-dim_dynamic = 4
-num_stages = 2
-num_proposals = 8
-
-[train]
-iterations = {iterations}
-batch_size = 2
-checkpoint_every = 2
-val_every = 3
-val_images = 2
-log_every = 1
-threads = 1
-"""
-
 
 def _config(path: Path, iterations: int) -> Path:
-    path.write_text(TINY.format(iterations=iterations))
+    path.write_text(tiny_run_toml(iterations, val_every=3, val_images=2))
     return path
 
 
