@@ -213,6 +213,7 @@ class SortJob:
         control, recorder = self.control, self.recorder
         look: TableLook | None = None
         frame: Frame | None = None
+        left: list[dict[str, Any]] = []  # each part left, when the job ends needing a person
         try:
             recorder.open(self._resume_id, self.settings.config_snapshot)
             start_pose = self._arm.pose()
@@ -277,8 +278,10 @@ class SortJob:
                     retries += 1
                 rounds += 1
             recorder.flush()
-            if remaining or self._unseen(look):
-                self._needs_operator(frame, look, rounds, retries)
+            left = [] if look is None else left_parts(look, self.drift.mapping)
+            # part-sized foreground no detection explains: the table only looks clear
+            if remaining or any(entry["reason"] == LeftReason.UNSEEN for entry in left):
+                self._needs_operator(frame, left, rounds, retries)
             else:
                 rejected = self.tally.counts.rejected
                 note = f" ({rejected} part(s) in the reject bin)" if rejected else ""
@@ -310,7 +313,7 @@ class SortJob:
             "drift": self.drift.summary(),
         }
         if self.state is JobState.NEEDS_OPERATOR and look is not None and frame is not None:
-            self.summary["left"] = left_parts(look, self.drift.mapping)
+            self.summary["left"] = left
             # the frame is in the records as this round's (the last look's)
             self.summary["left_frame"] = {"round": self._looked_round, "frame_id": frame.frame_id}
         recorder.close(self.state, self.summary, self.settings.retry_interval_s)
@@ -345,15 +348,9 @@ class SortJob:
                 f"({stranger.why})",
             )
 
-    def _unseen(self, look: TableLook | None) -> bool:
-        """Part-sized foreground that no detection explains: the table only looks clear."""
-        left = [] if look is None else left_parts(look, self.drift.mapping)
-        return any(entry["reason"] == LeftReason.UNSEEN for entry in left)
-
     def _needs_operator(
-        self, frame: Frame | None, look: TableLook | None, rounds: int, retries: int
+        self, frame: Frame | None, left: list[dict[str, Any]], rounds: int, retries: int
     ) -> None:
-        left = [] if look is None else left_parts(look, self.drift.mapping)
         counts: dict[str, int] = {}
         for entry in left:
             counts[entry["reason"]] = counts.get(entry["reason"], 0) + 1
