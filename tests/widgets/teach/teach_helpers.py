@@ -37,6 +37,15 @@ def capture(qtbot, workspace, config) -> None:
         qtbot.mouseClick(workspace.capture_page.capture_button, Qt.MouseButton.LeftButton)
 
 
+def capture_tables(qtbot, workspace, config, count: int) -> None:
+    """Capture ``count`` frames from the Capture page, the table shuffled between them."""
+    workspace.page("Capture")
+    for i in range(count):
+        if i:
+            qtbot.mouseClick(workspace.capture_page.shuffle_button, Qt.MouseButton.LeftButton)
+        capture(qtbot, workspace, config)
+
+
 def drag(qtbot, view, a, b, steps: int = 4) -> None:
     """A left-button drag from scene point a to b on the label view."""
     vp = view.viewport()

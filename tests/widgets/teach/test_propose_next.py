@@ -5,7 +5,7 @@ first with the score and reason; a double click opens the proposed photo in the 
 from __future__ import annotations
 
 from PySide6.QtCore import Qt
-from teach_helpers import capture, open_teach
+from teach_helpers import capture_tables, open_teach
 
 from sorter_gui.vision.uncertainty import photo_uncertainty
 
@@ -15,11 +15,7 @@ RANK_TIMEOUT_MS = 60_000
 
 def test_propose_ranks_the_unlabelled_captures_and_opens_one(qtbot, window, cell_config):
     ws = open_teach(qtbot, window, cell_config)
-    ws.page("Capture")
-    for i in range(3):
-        if i:
-            qtbot.mouseClick(ws.capture_page.shuffle_button, Qt.MouseButton.LeftButton)
-        capture(qtbot, ws, cell_config)
+    capture_tables(qtbot, ws, cell_config, 3)
     frames = ws.folder.frames()
     page = ws.page("Label")
     panel = ws.proposals_panel

@@ -9,7 +9,14 @@ import json
 
 import pytest
 from PySide6.QtCore import Qt
-from teach_helpers import capture, drag, frame_timeout, ms, open_teach, redraw_by_hand
+from teach_helpers import (
+    capture_tables,
+    drag,
+    frame_timeout,
+    ms,
+    open_teach,
+    redraw_by_hand,
+)
 
 from sorter_gui.config import load_app_config
 from sorter_gui.sim.cell_config import job_budget_s, sim_config
@@ -33,11 +40,7 @@ def test_capture_label_train_evaluate_deploy_and_sort(
     qtbot, window, services, cell_config, tmp_path
 ):
     ws = open_teach(qtbot, window, cell_config)
-    ws.page("Capture")
-    for i in range(3):
-        if i:
-            qtbot.mouseClick(ws.capture_page.shuffle_button, Qt.MouseButton.LeftButton)
-        capture(qtbot, ws, cell_config)
+    capture_tables(qtbot, ws, cell_config, 3)
     frames = ws.folder.frames()
     assert len(frames) == 3
     meta = ws.folder.meta(frames[0])
