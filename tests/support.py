@@ -21,7 +21,11 @@ from typing import TYPE_CHECKING, Any
 from sorter_gui.hardware.camera import Camera, CameraDisconnected, Frame
 
 if TYPE_CHECKING:
+    import numpy as np
     import pytest
+
+    from sorter_gui.cell.backends import CellParts
+    from sorter_gui.vision.detection import Detection
 
 
 def wait_until(
@@ -165,3 +169,27 @@ def unlisted_parts(world: Any, left: Sequence[dict[str, Any]]) -> list[Any]:
         if not world.is_stranger(part)
         and not any(math.dist(part.center, (e["x_mm"], e["y_mm"])) < part.length_mm for e in left)
     ]
+
+
+def run_sort_job(
+    cell: CellParts, detect: Callable[[np.ndarray], list[Detection]]
+) -> dict[str, Any]:
+    """A sorting job on the built ``cell`` with ``detect``, its camera and arm opened and closed
+    around it (the job's modules imported here: the sim and hardware tests need none of them)."""
+    from sorter_gui.cell.job import SortJob
+    from sorter_gui.cell.job_cli import DirectArm, direct_capture
+    from sorter_gui.cell.planner_service import plan_function
+
+    cell.camera.open()
+    cell.arm.connect()
+    try:
+        return SortJob(
+            cell.job_settings(),
+            capture=direct_capture(cell.camera),
+            detect=detect,
+            plan_fn=plan_function(cell.config.planner),
+            arm=DirectArm(cell.arm),
+        ).run()
+    finally:
+        cell.arm.close()
+        cell.camera.close()

@@ -11,11 +11,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from support import run_sort_job
 
 from sorter_gui.cell.backends import CellParts, build_cell
-from sorter_gui.cell.job import SortJob
-from sorter_gui.cell.job_cli import DirectArm, direct_capture
-from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.config import save_toml
 from sorter_gui.domain.states import JobState
 from sorter_gui.sim.cell_config import sim_config
@@ -81,19 +79,7 @@ def test_the_job_copes_and_leaves_what_it_cannot_do_with_the_sims_reasons(tmp_pa
     cell = build_cell(config)
     assert cell.world is not None and cell.world.jaws is not None
     cell.world.load_scene(table())
-    cell.camera.open()
-    cell.arm.connect()
-    try:
-        summary = SortJob(
-            cell.job_settings(),
-            capture=direct_capture(cell.camera),
-            detect=truth_detector(cell),
-            plan_fn=plan_function(cell.config.planner),
-            arm=DirectArm(cell.arm),
-        ).run()
-    finally:
-        cell.arm.close()
-        cell.camera.close()
+    summary = run_sort_job(cell, truth_detector(cell))
     truth = cell.world.sim_truth()
     assert summary["state"] == JobState.NEEDS_OPERATOR, summary
     assert truth["sorted"] == 3 and truth["wrong_bin"] == 0 and truth["strangers_binned"] == 0

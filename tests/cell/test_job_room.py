@@ -5,20 +5,17 @@ two overlapping parts each taken to lie under the other."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
-import numpy as np
+from support import run_sort_job
 
 from sorter_gui.cell.backends import CellParts, build_cell
 from sorter_gui.cell.grasp_room import PartRoom
 from sorter_gui.cell.grasp_room import TableLook as JobLook
 from sorter_gui.cell.job import SortJob
-from sorter_gui.cell.job_cli import DirectArm, direct_capture
+from sorter_gui.cell.job_cli import DirectArm
 from sorter_gui.cell.job_looks import Looker
 from sorter_gui.cell.job_singulate import Singulator
-from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.domain.arm import Pose
 from sorter_gui.sim.cell_config import sim_config
 from sorter_gui.sim.hostile import TableLook
@@ -90,22 +87,6 @@ def sim_reasons(cell: CellParts) -> dict[str, str]:
     return {e["id"]: e["reason"] for e in cell.world.sim_truth()["left"]}
 
 
-def run_job(cell: CellParts, detect: Callable[[np.ndarray], list[Detection]]) -> dict[str, Any]:
-    cell.camera.open()
-    cell.arm.connect()
-    try:
-        return SortJob(
-            cell.job_settings(),
-            capture=direct_capture(cell.camera),
-            detect=detect,
-            plan_fn=plan_function(cell.config.planner),
-            arm=DirectArm(cell.arm),
-        ).run()
-    finally:
-        cell.arm.close()
-        cell.camera.close()
-
-
 def test_the_job_looks_with_the_arm_and_its_shadow_out_of_the_view(tmp_path: Path) -> None:
     # the arm left over the table (jogged there, or after a push): a look from where it is
     # sees the arm across the parts and grasps astray
@@ -116,7 +97,7 @@ def test_the_job_looks_with_the_arm_and_its_shadow_out_of_the_view(tmp_path: Pat
     cell = cell_with(tmp_path, scene, look_from=(180.0, 180.0))
     assert cell.world is not None
     cell.world.set_tool_pose(Pose(230.0, 0.0, cell.config.arm.approach_z_mm, 0.0))
-    summary = run_job(cell, cell.detector.detect)
+    summary = run_sort_job(cell, cell.detector.detect)
     grasps = cell.world.sim_truth()["grasps"]
     assert summary["state"] == "done" and cell.world.sim_truth()["sorted"] == 3, summary
     assert grasps["tried"] == grasps["first_attempt_ok"] == 3 and grasps["astray"] == 0, grasps
