@@ -7,12 +7,10 @@ import sys
 import textwrap
 
 import pytest
+from support import run_sort_job
 
 from sorter_gui import plugins
 from sorter_gui.cell.backends import build_cell
-from sorter_gui.cell.job import SortJob
-from sorter_gui.cell.job_cli import DirectArm, direct_capture
-from sorter_gui.cell.planner_service import plan_function
 from sorter_gui.config import ArmConfig, ConfigError, parse_model
 from sorter_gui.config.app import AppConfig
 from sorter_gui.hardware.backend import arm_backend
@@ -76,19 +74,7 @@ def test_an_installed_arm_plugin_runs_a_job(counting_arm, config):
     parts = build_cell(chosen)
     assert parts.arm.name == "counting-arm" and parts.pose_feed is not None
     on_table = len(parts.world.parts)
-    parts.camera.open()
-    parts.arm.connect()
-    try:
-        summary = SortJob(
-            parts.job_settings(),
-            capture=direct_capture(parts.camera),
-            detect=parts.detector.detect,
-            plan_fn=plan_function(parts.config.planner),
-            arm=DirectArm(parts.arm),
-        ).run()
-    finally:
-        parts.arm.close()
-        parts.camera.close()
+    summary = run_sort_job(parts, parts.detector.detect)
     assert summary["state"] == "done" and parts.world.parts == ()
     assert len(counting_arm.PICKS) >= on_table > 0
 
