@@ -13,7 +13,7 @@ import sys
 import threading
 import time
 import types
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -160,14 +160,17 @@ def records_locked(path: Path) -> Iterator[sqlite3.Connection]:
         conn.close()
 
 
-def unlisted_parts(world: Any, left: Sequence[dict[str, Any]]) -> list[Any]:
-    """The catalogue parts still on the simulated table (``world``) that no entry of a job's
-    parts left (``summary["left"]``) lies on: within a part's length of its centre."""
+def unlisted_parts(world: Any, summary: dict[str, Any]) -> list[Any]:
+    """The catalogue parts still on the simulated table (``world``) that no place a job's
+    summary points the operator to lies on (within a part's length of its centre): a part left
+    (``left``), or an obstacle it drew and listed (``obstacles``: two parts of a heap seen as
+    one thing of no part's size are one)."""
+    places = [*summary.get("left", []), *summary.get("obstacles", [])]
     return [
         part
         for part in world.parts
         if not world.is_stranger(part)
-        and not any(math.dist(part.center, (e["x_mm"], e["y_mm"])) < part.length_mm for e in left)
+        and not any(math.dist(part.center, (e["x_mm"], e["y_mm"])) < part.length_mm for e in places)
     ]
 
 

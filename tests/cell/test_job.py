@@ -71,8 +71,8 @@ def cell(parts):
 def test_a_job_on_the_hostile_table_sorts_or_lists_each_part_left(cell, config):
     """The simulated cell's default table (touching parts, heaps, strangers, drifting light,
     jaws that take room): the job ends done or ``needs operator``, with every catalogue part the
-    sim still has on the table listed among the parts left, where it lies. Strangers binned,
-    wrong bins and grasps at covered parts are the hostile benchmark's figures
+    sim still has on the table listed among the parts left or the obstacles, where it lies.
+    Strangers binned, wrong bins and grasps at covered parts are the hostile benchmark's figures
     (``benchmarks/hostile.py``), not yet guarantees: a detector may take a stranger for a part."""
     world = cell.world
     assert config.sim.table == "hostile" and world.jaws is not None and world.lies_on()
@@ -82,7 +82,7 @@ def test_a_job_on_the_hostile_table_sorts_or_lists_each_part_left(cell, config):
     truth = world.sim_truth()
     assert summary["state"] in ("done", "needs operator"), summary
     assert truth["sorted"] > 0, truth
-    assert unlisted_parts(world, summary.get("left", [])) == [], summary.get("left")
+    assert unlisted_parts(world, summary) == [], (summary.get("left"), summary["obstacles"])
     if summary["state"] == "done":
         assert truth["sorted"] == truth["catalogue_parts"]
     assert records.job(summary["job_id"])["state"] == summary["state"]

@@ -67,8 +67,9 @@ def test_a_job_on_the_hostile_table_ends_done_or_shows_each_part_left(
 ):
     """The simulated cell's default table (touching parts, heaps, strangers, drifting light,
     jaws that take room), from the Start button: the job ends done or needs an operator, whose
-    dialog lists each part left; every catalogue part the sim still has is among them (strangers
-    binned and wrong bins are the hostile benchmark's figures, not yet guarantees)."""
+    dialog lists each part left; every catalogue part the sim still has is among them or the
+    obstacles (strangers binned and wrong bins are the hostile benchmark's figures, not yet
+    guarantees)."""
     world = services.parts.world
     assert cell_config.sim.table == "hostile" and world.jaws is not None
     qtbot.waitUntil(lambda: window.view.frames_shown > 0, timeout=frame_timeout(cell_config))
@@ -79,7 +80,7 @@ def test_a_job_on_the_hostile_table_ends_done_or_shows_each_part_left(
     truth = world.sim_truth()
     assert summary["state"] in ("done", "needs operator"), summary
     left = summary.get("left", [])
-    assert unlisted_parts(world, left) == [], left
+    assert unlisted_parts(world, summary) == [], (left, summary["obstacles"])
     if summary["state"] == "needs operator":
         qtbot.waitUntil(lambda: hasattr(window, "needs_operator_dialog"), timeout=5000)
         dialog = window.needs_operator_dialog
